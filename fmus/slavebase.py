@@ -138,6 +138,21 @@ class UnitSlave(Fmi2Slave):
                 description=prm.description, getter=(lambda k=prm.name: self.other[k]),
                 setter=(lambda x, k=prm.name: self.other.__setitem__(k, x))))
             vr += 1
+        # packed channels (contract 1.2): one String per time-varying field, the whole field in one
+        # FMI call; an input's start value is "" (= unchanged, the Real start values)
+        self._packed = {}
+        for f in names:
+            if not contract.packable(f):
+                continue
+            self._packed[vr] = (f, self.fields[f.name].reshape(-1))
+            inp = f.causality == "input"
+            self._place(vr, String(
+                contract.packed_name(f), causality=_CAUSALITY[f.causality],
+                variability=Fmi2Variability.discrete, start="" if inp else None,
+                description=f"all of {f.name} in one value: float64 little-endian as hex text",
+                getter=(lambda v=vr: self.get_string([v])[0]),
+                setter=(lambda x, v=vr: self.set_string([v], [x])) if inp else None))
+            vr += 1
         self._n = n
         self._place(vr, Integer(
             spec.count, causality=Fmi2Causality.output, variability=Fmi2Variability.constant,
@@ -247,6 +262,29 @@ class UnitSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         self.store[self._index(vrs)] = values
+
+    def get_string(self, vrs):
+        out = []
+        for vr in vrs:
+            hit = self._packed.get(vr)
+            out.append(contract.pack(hit[1]) if hit is not None else super().get_string([vr])[0])
+        return out
+
+    def set_string(self, vrs, values):
+        rest = []
+        for vr, text in zip(vrs, values):
+            hit = self._packed.get(vr)
+            if hit is None:
+                rest.append((vr, text))
+            elif text:                        # "" (the start value) leaves the field unchanged
+                f, dest = hit
+                try:
+                    dest[...] = np.frombuffer(contract.unpack(text, dest.size, contract.packed_name(f)))
+                except ValueError as exc:
+                    self.log(f"{self.modelName}: {exc}", status=Fmi2Status.error)
+                    raise
+        if rest:
+            super().set_string([vr for vr, _ in rest], [x for _, x in rest])
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = start_time

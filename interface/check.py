@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
 
-from .contract import ROLES, Field, variable_names
+from .contract import ROLES, Field, packable, packed_name, variable_names
 
 _NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)(?:,(\d+))?\])?$")
 
@@ -111,6 +111,27 @@ def _check_field(f: Field, n: int, var: dict, rep: Report) -> None:
         rep.errors.append(f"field '{f.name}' has more items than {n} (found '{extra}...')")
 
 
+def _check_packed(spec, n: int, var: dict, rep: Report) -> set[str]:
+    """Check the optional packed channels (contract 1.2); returns the names that are ones."""
+    names = set()
+    for f in spec.fields:
+        name = packed_name(f)
+        v = var.get(name)
+        if v is None:
+            continue
+        names.add(name)
+        if not packable(f):
+            rep.errors.append(f"'{name}': field '{f.name}' cannot have a packed channel "
+                              "(only time-varying per-item inputs and outputs)")
+        elif variable_names(f, n)[0] not in var:
+            rep.errors.append(f"'{name}': packed channel of field '{f.name}', which the FMU does not have")
+        elif v["type"] != "String" or v["causality"] != f.causality or v["variability"] != "discrete":
+            rep.errors.append(f"'{name}' must be a String with causality '{f.causality}' and "
+                              f"variability 'discrete' (found {v['type']}, '{v['causality']}', "
+                              f"'{v['variability']}')")
+    return names
+
+
 def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
     """Check a parsed model description against ``role`` ("structure" or "fluid")."""
     if role not in ROLES:
@@ -151,10 +172,11 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
             rep.errors.append("needs at least one of the inputs "
                               + " or ".join(f"'{variable_names(spec.field(g), n)[0]}'"
                                             for g in group))
+    packed = _check_packed(spec, n, var, rep)
     known = {f.name for f in spec.fields}
     for name, v in var.items():
         m = _NAME.match(name)
-        if m and m.group(1) in known or name == spec.count:
+        if m and m.group(1) in known or name == spec.count or name in packed:
             continue
         if v["causality"] == "input":
             rep.warnings.append(f"input '{name}' is not part of the contract; "

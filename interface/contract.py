@@ -15,15 +15,20 @@ Conventions (both roles)
   of a pressure p on a wet area A with normal n is ``f = -p*A*n``. A normal velocity ``v.n > 0`` moves the
   wall into the fluid.
 * Geometry is exposed as outputs of variability ``constant`` (readable right after instantiation).
+* Packed channels (1.2, optional): a String variable ``packed.<field>`` carries a whole continuous
+  field in one FMI call (see :func:`pack`); FMI 2.0 has no array or binary type, and a per-scalar
+  transfer costs ~50–150 ns a value in pythonfmu, ~10 ns packed.
 """
 from __future__ import annotations
 
+import binascii
+import sys
 from dataclasses import dataclass, field
 
 __all__ = ["Field", "Role", "ROLES", "STRUCTURE", "FLUID", "variable_names", "layout_names",
-           "UNITS", "CONTRACT_VERSION"]
+           "UNITS", "CONTRACT_VERSION", "packed_name", "packable", "pack", "unpack"]
 
-CONTRACT_VERSION = "1.1"
+CONTRACT_VERSION = "1.2"
 
 #: SI unit definitions used by the contract: name -> exponents (kg, m, s).
 UNITS = {
@@ -172,3 +177,39 @@ def variable_names(f: Field, n: int) -> list[str]:
 def layout_names(role: Role, fields: list[str], n: int) -> dict[str, list[str]]:
     """Names of each listed field of ``role`` for ``n`` items."""
     return {name: variable_names(role.field(name), n) for name in fields}
+
+
+# --- packed channels (contract 1.2) ------------------------------------------------------------------
+#: prefix of the String variable that carries a whole field: ``packed.u`` for ``u[i,k]``
+PACKED_PREFIX = "packed."
+
+
+def packed_name(f: Field) -> str:
+    """Name of the optional String variable carrying the whole field ``f``."""
+    return PACKED_PREFIX + f.name
+
+
+def packable(f: Field) -> bool:
+    """Fields that may have a packed channel: per-item inputs and outputs that change in time."""
+    return f.per_item > 0 and f.causality in ("input", "output") and f.variability == "continuous"
+
+
+def pack(values) -> str:
+    """Text of a packed channel: the field's float64 values in value-reference order, little-endian,
+    as lowercase hexadecimal (16 characters per value). ``values``: any C-contiguous float64
+    buffer (e.g. a numpy array)."""
+    if sys.byteorder != "little":  # pragma: no cover - no big-endian platform in use
+        raise NotImplementedError("packed channels: big-endian hosts must byte-swap first")
+    return binascii.hexlify(values).decode("ascii")
+
+
+def unpack(text, count: int, what: str = "packed channel") -> bytes:
+    """Bytes of ``count`` little-endian float64 values from a packed channel's text (str or
+    bytes); ValueError naming ``what`` if the text is not 16*count hexadecimal characters."""
+    if len(text) != 16 * count:
+        raise ValueError(f"{what}: expected {16 * count} hexadecimal characters "
+                         f"({count} float64 values), got {len(text)}")
+    try:
+        return binascii.unhexlify(text)
+    except (binascii.Error, ValueError) as exc:
+        raise ValueError(f"{what}: not hexadecimal text ({exc})") from None

@@ -81,6 +81,7 @@ class Case:
     scheme: str = "explicit"
     implicit: dict = field(default_factory=dict)
     check_stability: bool = True
+    packed: bool = True          # exchange fields through packed channels where an FMU has them
     probes: list = field(default_factory=list)
     output_dir: Path = Path("results")
     every: int = 1
@@ -300,6 +301,7 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     except TypeError as exc:
         raise c.err("implicit", str(exc)) from None
     check_stability = c.get("check_stability", bool, True)
+    packed = c.get("packed", bool, True)
     c.finish()
     tm = _Reader(path, "time", top.get("time", dict))
     start = tm.get("start", (int, float), 0.0)
@@ -345,6 +347,6 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     return Case(path=path, text=text, name=name, description=description, structure=structure,
                 fluid=fluid, dt=float(dt), start=float(start), end=float(end), order=order,
                 loads=loads, support=float(support), normal_cos_min=float(cosmin), scheme=scheme,
-                implicit=implicit, check_stability=check_stability, probes=probes,
+                implicit=implicit, check_stability=check_stability, packed=packed, probes=probes,
                 output_dir=Path(output_dir) if output_dir else Path(odir), every=every,
                 plots=plots, fields=fields, snapshots=tuple(float(s) for s in snaps))

@@ -2,13 +2,18 @@
 
 The master knows the FMU only through the contract (``interface.contract``): it finds each field's
 value references by their structured names, keeps them in ctypes arrays, and reads/writes whole
-fields through preallocated numpy buffers with the raw ``fmi2GetReal``/``fmi2SetReal`` calls.
+fields through preallocated numpy buffers with the raw ``fmi2GetReal``/``fmi2SetReal`` calls, or,
+where the FMU has the field's packed channel (contract 1.2), with one ``fmi2GetString``/
+``fmi2SetString`` of the whole field (a fifth of the cost per value through pythonfmu).
 """
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import os
 import shutil
 import tempfile
+import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -82,13 +87,61 @@ def read_model_info(path) -> ModelInfo:
                      cs.get("canGetAndSetFMUstate", "false") == "true", variables)
 
 
+#: unpacked FMUs always kept; older ones are removed once unused for PRUNE_AFTER seconds
+KEEP_UNPACKED = 8
+PRUNE_AFTER = 2 * 86400.0
+
+
+def unpack_root() -> Path:
+    """Where FMUs are unpacked: ``$UNDEX_CACHE``/unpacked (default ~/.cache/undex-cosim/fmus)."""
+    return Path(os.environ.get("UNDEX_CACHE", Path.home() / ".cache" / "undex-cosim" / "fmus")) / "unpacked"
+
+
+def unpacked(path) -> tuple[Path, bool]:
+    """(folder holding the FMU at ``path`` unpacked, whether it is shared).
+
+    The folder is keyed by the file's SHA-256 and reused by later runs, so an FMU is unpacked once
+    and caches written beside its code (e.g. numba's compiled kernels) survive between runs. The
+    extraction is atomic (unpacked aside, then renamed). Falls back to a private temporary folder
+    (not shared, removed on close) when the cache is not writable."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    root = unpack_root()
+    dest = root / h.hexdigest()[:24]
+    try:
+        if dest.is_dir():
+            os.utime(dest)
+            return dest, True
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".unpacking-", dir=root))
+        extract(str(path), unzipdir=str(tmp))
+        try:
+            os.rename(tmp, dest)
+        except OSError:                  # another process unpacked it first
+            shutil.rmtree(tmp, ignore_errors=True)
+        kept = sorted((d for d in root.iterdir() if d.is_dir() and not d.name.startswith(".")),
+                      key=lambda d: d.stat().st_mtime, reverse=True)
+        now = time.time()
+        for old in kept[KEEP_UNPACKED:]:
+            if now - old.stat().st_mtime > PRUNE_AFTER:
+                shutil.rmtree(old, ignore_errors=True)
+        return dest, True
+    except OSError:
+        tmp = Path(tempfile.mkdtemp(prefix="undex_fmu_"))
+        extract(str(path), unzipdir=str(tmp))
+        return tmp, False
+
+
 class Unit:
     """One FMU instance in a role (``"structure"`` or ``"fluid"``).
 
     Parameters are given by FMI name (vector parameters as ``name[k]``); lists expand to ``name[1..]``.
     """
 
-    def __init__(self, path, role: str, *, name: str | None = None):
+    def __init__(self, path, role: str, *, name: str | None = None, packed: bool = True):
+        """``packed``: exchange fields through their packed channels where the FMU has them."""
         self.path = Path(path)
         self.role = contract.ROLES[role]
         self.md = read_model_info(self.path)
@@ -98,7 +151,7 @@ class Unit:
         self.vars = self.md.variables
         self.can_save_state = self.md.canGetAndSetFMUstate
         self.messages: list[str] = []
-        self._tmp = tempfile.mkdtemp(prefix="undex_fmu_")
+        self._unzip: tuple[Path, bool] | None = None
         self._fmu = None
         count = self.vars.get(self.role.count)
         if count is None or count.start is None:
@@ -114,12 +167,19 @@ class Unit:
             self._vr[f.name] = (ctypes.c_uint * len(vrs))(*vrs)
             buf = np.zeros(len(vrs))
             self.fields[f.name] = buf.reshape(self.n, 3) if f.shape == "vector" else buf
+        self._packed: dict[str, ctypes.Array] = {}
+        for f in self.role.fields:
+            pv = self.vars.get(contract.packed_name(f))
+            if (packed and f.name in self.fields and contract.packable(f) and pv is not None
+                    and pv.type == "String" and pv.causality == f.causality):
+                self._packed[f.name] = (ctypes.c_uint * 1)(pv.valueReference)
+        self._text = (ctypes.c_char_p * 1)()
 
     # --- life cycle ------------------------------------------------------------------------------------
     def instantiate(self, parameters: dict | None = None, start_time: float = 0.0) -> None:
         """Instantiate, set up the experiment, enter initialization mode and set parameters."""
-        unzip = extract(str(self.path), unzipdir=self._tmp)
-        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip,
+        self._unzip = unpacked(self.path)
+        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self._unzip[0]),
                               modelIdentifier=self.md.modelIdentifier,
                               instanceName=self.name)
         cb = fmi2CallbackFunctions()
@@ -173,15 +233,31 @@ class Unit:
             except Exception:
                 pass
             self._fmu = None
-        shutil.rmtree(self._tmp, ignore_errors=True)
+        if self._unzip is not None and not self._unzip[1]:
+            shutil.rmtree(self._unzip[0], ignore_errors=True)
+        self._unzip = None
 
     # --- exchange ----------------------------------------------------------------------------------
     def has(self, field: str) -> bool:
         return field in self.fields
 
+    def packed(self, field: str) -> bool:
+        """Whether ``field`` is exchanged through its packed channel."""
+        return field in self._packed
+
     def get(self, field: str) -> np.ndarray:
         """Read a whole field into its buffer (returned; do not keep a reference across calls)."""
         buf = self.fields[field]
+        pvr = self._packed.get(field)
+        if pvr is not None:
+            self._fmu.fmi2GetString(self._fmu.component, pvr, 1, self._text)
+            try:
+                raw = contract.unpack(self._text[0] or b"", buf.size,
+                                      f"{self.label}: {contract.PACKED_PREFIX}{field}")
+            except ValueError as exc:
+                raise UnitError(str(exc)) from None
+            buf.reshape(-1)[...] = np.frombuffer(raw)
+            return buf
         vr = self._vr[field]
         self._fmu.fmi2GetReal(self._fmu.component, vr, len(vr),
                               buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
@@ -191,6 +267,11 @@ class Unit:
         buf = self.fields[field]
         if values is not buf:
             buf[...] = values
+        pvr = self._packed.get(field)
+        if pvr is not None:
+            self._text[0] = contract.pack(buf).encode("ascii")
+            self._fmu.fmi2SetString(self._fmu.component, pvr, 1, self._text)
+            return
         vr = self._vr[field]
         self._fmu.fmi2SetReal(self._fmu.component, vr, len(vr),
                               buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))

@@ -91,6 +91,12 @@ CASES = {
                                         lambda m: m.group(1) + str(int(m.group(2)) - 1) + '"', x,
                                         flags=re.S), "more items than"),
     "no count": (lambda x: x.replace('name="n_points"', 'name="npts"'), "'n_points'"),
+    "packed as output": (lambda x: x.replace(_sv(x, "packed.f").group(0),
+                                             _sv(x, "packed.f").group(0).replace('causality="input"',
+                                                                                 'causality="output"')),
+                         "'packed.f' must be a String with causality 'input'"),
+    "packed constant field": (lambda x: x.replace('name="packed.u"', 'name="packed.x0"'),
+                              "field 'x0' cannot have a packed channel"),
 }
 
 
@@ -151,9 +157,9 @@ def test_state_restore_is_bit_identical(ours, role):
 def test_fluid_may_take_vectors_or_normal_components(ours, tmp_path):
     """Contract 1.1: a fluid needs u or un and v or vn; ours has both, and the master gets the same
     result sending the normal components (a third of the values) as sending the vectors."""
-    def drop(prefix):
-        return lambda x: re.sub(r'<ScalarVariable name="%s\[[^"]*".*?</ScalarVariable>' % prefix, "", x,
-                                flags=re.S)
+    def drop(prefix):   # the field's Real variables and its packed channel
+        return lambda x: re.sub(r'<ScalarVariable name="(%s\[[^"]*|packed\.%s)".*?</ScalarVariable>'
+                                % (prefix, prefix), "", x, flags=re.S)
     only_normal = _mutated(ours["fluid"], tmp_path / "only_normal.fmu", lambda x: drop("v")(drop("u")(x)))
     only_vector = _mutated(ours["fluid"], tmp_path / "only_vector.fmu", lambda x: drop("vn")(drop("un")(x)))
     neither = _mutated(only_normal, tmp_path / "neither.fmu", drop("un"))
@@ -189,6 +195,63 @@ def test_fluid_may_take_vectors_or_normal_components(ours, tmp_path):
     assert np.abs(runs["normal"]).max() > 1e5                       # loaded: not a vacuous comparison
     np.testing.assert_allclose(runs["mixed"], runs["vector"], rtol=0, atol=1e-12 * np.abs(runs["vector"]).max())
     np.testing.assert_allclose(runs["normal"], runs["vector"], rtol=0, atol=1e-12 * np.abs(runs["vector"]).max())
+
+
+@pytest.mark.parametrize("role", ["structure", "fluid"])
+def test_packed_channels_carry_the_real_variables(ours, role):
+    """Contract 1.2: a packed channel sets/reads exactly the field's Real variables (checked through
+    fmpy's own per-variable getReal/setReal, a path independent of ours), bit for bit."""
+    rng = np.random.default_rng(3)
+    u = Unit(ours[role], role, name=role)
+    u.instantiate({"surface_density": 20.0} if role == "structure" else {"P0": 1e6})
+    try:
+        inp, out = ("f", "u") if role == "structure" else ("un", "p")
+        assert u.packed(inp) and u.packed(out)
+        names = [f"{inp}[{i},{k}]" for i in range(1, u.n + 1) for k in (1, 2, 3)] if inp == "f" else \
+            [f"{inp}[{i}]" for i in range(1, u.n + 1)]
+        vrs = [u.vars[nm].valueReference for nm in names]
+        x = rng.standard_normal(len(vrs)) * 10.0 ** rng.integers(-300, 300, len(vrs))
+        u.set(inp, x.reshape(u.fields[inp].shape))
+        assert np.array_equal(u._fmu.getReal(vrs), x)
+        y = rng.standard_normal(len(vrs))
+        u._fmu.setReal(vrs, list(y))
+        assert np.array_equal(u.get(inp).reshape(-1), y)      # an input packed channel reads back
+        u.initialize()
+        u.do_step(0.0, 1e-5)
+        outs = [u.vars[nm].valueReference for nm in u.vars if re.fullmatch(rf"{out}\[[\d,]+\]", nm)]
+        assert np.array_equal(u.get(out).reshape(-1), u._fmu.getReal(outs))
+        assert np.abs(u.get(out)).max() > 0                   # a live output, not zeros
+    finally:
+        u.close()
+
+
+def test_packed_channel_rejects_a_wrong_length():
+    from interface import contract
+    x = np.arange(4.0)
+    assert np.array_equal(np.frombuffer(contract.unpack(contract.pack(x), 4)), x)
+    with pytest.raises(ValueError, match="packed.f: expected 64 hexadecimal characters"):
+        contract.unpack(contract.pack(x)[:-16], 4, "packed.f")
+    with pytest.raises(ValueError, match="not hexadecimal"):
+        contract.unpack("zz" * 32, 4, "packed.f")
+
+
+def test_master_gives_the_same_result_packed_or_not(ours):
+    """The master's exchange through packed channels equals the one through Real variables exactly."""
+    from orchestrator.master import Master
+    runs = {}
+    for packed in (True, False):
+        m = Master(Unit(ours["structure"], "structure", name="s", packed=packed),
+                   Unit(ours["fluid"], "fluid", name="f", packed=packed), loads="conservative")
+        m.setup({"surface_density": 20.0}, {"P0": 1e6, "theta": 1e-4}, 0.0)
+        assert m.s.packed("f") == m.f.packed("vn") == packed
+        hist = []
+        for _ in range(30):
+            m.step(2e-6)
+            hist.append(np.concatenate([m.p_f, m.u_s.ravel(), m.v_s.ravel()]))
+        runs[packed] = np.array(hist)
+        m.close()
+    assert np.abs(runs[True]).max() > 1e5
+    assert np.array_equal(runs[True], runs[False])
 
 
 def test_contract_check_memo_never_hides_a_changed_fmu(ours, tmp_path):
