@@ -3,9 +3,10 @@
 2,000 points each way (a plate of 44 x 44 cells: 2,025 structure points, 1,936 fluid elements).
 Per step the master moves u, v (structure -> fluid, 3 x n each, or their normal components un, vn,
 n each, when the fluid takes them: contract 1.1) and p (fluid -> structure, n). Printed: the cost per
-value set and read through pythonfmu, time per step of (a) the FMI field transfers alone, both ways of
-sending the motion, (b) a whole coupled step through the FMUs, (c) the same step calling
-RigidBody/PlaneWaveFluid directly, and their ratios.
+value set and read through pythonfmu, per Real variable and through the packed channels (contract
+1.2, one String per field), time per step of (a) the FMI field transfers alone, each way of sending,
+(b) a whole coupled step through the FMUs, (c) the same step calling RigidBody/PlaneWaveFluid
+directly, and their ratios.
 
     python tests/benchmarks/bench_exchange.py
 """
@@ -41,21 +42,26 @@ def main():
     t = time.perf_counter()
     ps, pf = build_fmu("rigid_body", mesh, cache), build_fmu("plane_wave", mesh, cache)
     print(f"build of both FMUs: {time.perf_counter() - t:.2f} s")
-    s, f = Unit(ps, "structure"), Unit(pf, "fluid")
+    pairs = {}
     t = time.perf_counter()
-    s.instantiate({"surface_density": 100.0})
-    f.instantiate({"theta": 1e-4})
-    s.initialize()
-    f.initialize()
-    print(f"instantiate + initialize both: {time.perf_counter() - t:.2f} s; "
+    for packed in (False, True):
+        s, f = Unit(ps, "structure", name=f"s{packed}", packed=packed), Unit(pf, "fluid", name=f"f{packed}", packed=packed)
+        s.instantiate({"surface_density": 100.0})
+        f.instantiate({"theta": 1e-4})
+        s.initialize()
+        f.initialize()
+        pairs[packed] = (s, f)
+    print(f"instantiate + initialize both pairs: {time.perf_counter() - t:.2f} s; "
           f"{s.n} structure points, {f.n} fluid elements")
     u_f, v_f, p_s = np.zeros((f.n, 3)), np.zeros((f.n, 3)), np.zeros(s.n)
     nm = min(s.n, f.n)
 
     un_f, vn_f = np.zeros(f.n), np.zeros(f.n)
 
-    def exchange_with(motion):
+    def exchange_with(motion, packed):
         """The field transfers of one step, the motion sent to the fluid as ``motion`` (name: array)."""
+        s, f = pairs[packed]
+
         def exchange():
             for name, value in motion.items():
                 f.set(name, value)
@@ -66,14 +72,16 @@ def main():
             s.get("v")
         return exchange
 
-    exchange = exchange_with({"u": u_f, "v": v_f})
-    exchange_normal = exchange_with({"un": un_f, "vn": vn_f})
+    exchange = exchange_with({"u": u_f, "v": v_f}, False)
+    exchange_normal = exchange_with({"un": un_f, "vn": vn_f}, False)
+    exchange_packed = exchange_with({"un": un_f, "vn": vn_f}, True)
 
     clock = [0.0]
 
     def fmi_step():
-        f.set("u", u_f)
-        f.set("v", v_f)
+        s, f = pairs[True]
+        f.set("un", un_f)
+        f.set("vn", vn_f)
         f.do_step(clock[0], 1e-7)
         p = f.get("p")
         p_s[:nm] = p[:nm]
@@ -81,6 +89,8 @@ def main():
         s.do_step(clock[0], 1e-7)
         u_f[:nm] = s.get("u")[:nm]
         v_f[:nm] = s.get("v")[:nm]
+        un_f[:nm] = u_f[:nm, 0]
+        vn_f[:nm] = v_f[:nm, 0]
         clock[0] += 1e-7
 
     body = RigidBody(mesh.points, mesh.node_normals(), mesh.node_areas(), surface_density=100.0)
@@ -106,24 +116,31 @@ def main():
         np.copyto(u2[:nm], body.u[:nm])
         np.copyto(v2[:nm], body.v[:nm])
 
-    t_set = best(lambda: f.set("u", u_f), 200) / (3 * f.n)
-    t_get = best(lambda: s.get("u"), 200) / (3 * s.n)
-    print(f"pythonfmu per value: set {t_set * 1e9:.0f} ns, get {t_get * 1e9:.0f} ns")
+    for packed in (False, True):
+        s, f = pairs[packed]
+        t_set = best(lambda: f.set("u", u_f), 200) / (3 * f.n)
+        t_get = best(lambda: s.get("u"), 200) / (3 * s.n)
+        print(f"pythonfmu per value, {'packed channel' if packed else 'Real variables'}: "
+              f"set {t_set * 1e9:.0f} ns, get {t_get * 1e9:.0f} ns")
     tn = best(exchange_normal, 200)
     te = best(exchange, 200)
+    tp = best(exchange_packed, 200)
     tx = best(direct_exchange, 2000)
     tf = best(fmi_step, 100)
     td = best(direct_step, 100)
     print(f"FMI field exchange (u, v -> fluid; p -> structure; u, v <- structure): {te * 1e3:.3f} ms/step")
     print(f"  with the normal components un, vn -> fluid instead:                  {tn * 1e3:.3f} ms/step"
           f"  ({tn / te:.2f} of the vector exchange)")
+    print(f"  the same through the packed channels:                               {tp * 1e3:.3f} ms/step"
+          f"  ({tp / te:.2f})")
     print(f"  same copies in-process (numpy):                                     {tx * 1e3:.4f} ms/step"
-          f"  -> exchange ratio FMI / in-process = {te / tx:.0f}")
-    print(f"coupled step through the FMUs: {tf * 1e3:.3f} ms;  calling the unit classes directly: "
-          f"{td * 1e3:.3f} ms;  ratio {tf / td:.2f}")
-    print(f"FMI exchange share of the FMU step: {te / tf * 100:.0f} %")
-    s.close()
-    f.close()
+          f"  -> exchange ratio FMI packed / in-process = {tp / tx:.0f}")
+    print(f"coupled step through the FMUs (packed): {tf * 1e3:.3f} ms;  calling the unit classes "
+          f"directly: {td * 1e3:.3f} ms;  ratio {tf / td:.2f}")
+    print(f"FMI exchange share of the FMU step: {tp / tf * 100:.0f} %")
+    for s, f in pairs.values():
+        s.close()
+        f.close()
 
 
 if __name__ == "__main__":
