@@ -524,6 +524,17 @@ class InterfaceMaps:
             raise ValueError(f"u_s: expected shape ({self.n_s}, 3), got {u_s.shape}")
         return self._store(out, self.M_sf @ u_s, (self.n_f, u_s.shape[1]), "motion")
 
+    def normal_motion_operator(self, nf=None):
+        """Sparse (n_f, 3 n_s) operator giving the normal component at the fluid centroids of a
+        mapped motion: (op @ u_s.ravel())_j = nf_j . (M_sf @ u_s)_j (units of u_s). ``nf``: the
+        fluid normals (default the ones the maps were built with)."""
+        nf = self.nf if nf is None else np.asarray(nf, dtype=float)
+        M = self.M_sf.tocoo()
+        rows = np.repeat(M.row, 3)
+        cols = (3 * M.col[:, None] + np.arange(3)).ravel()
+        vals = (M.data[:, None] * nf[M.row]).ravel()
+        return sp.csr_matrix((vals, (rows, cols)), shape=(self.n_f, 3 * self.n_s))
+
     def motion_into(self, out, u_s):
         """``motion`` writing into the preallocated (n_f, 3) array ``out``."""
         return self.motion(u_s, out=out)

@@ -79,8 +79,7 @@ class Master:
         self.v_f = np.zeros((f.n, 3))
         self.u_f_new = np.zeros((f.n, 3))
         self.v_f_new = np.zeros((f.n, 3))
-        self._u_old = np.zeros((f.n, 3))    # step-start copies (interface work)
-        self._p_old = np.zeros(f.n)
+        self._p_old = np.zeros(f.n)          # step-start copy (interface work)
         self.p_s = np.zeros(s.n)
         self.f_s = np.zeros((s.n, 3))
         self._g_s = -(self.As[:, None] * self.ns)   # structure force per unit pressure
@@ -100,6 +99,14 @@ class Master:
         self.normal_inputs = all(self._send_normal.values())
         self._un_f = np.zeros(f.n)
         self._vn_f = np.zeros(f.n)
+        # explicit coupling with a fluid that takes un and vn: map straight to the normal components,
+        # both at once (one sparse product; the vector motion at the elements is never formed)
+        self._fused = self.normal_inputs and self.implicit is None
+        if self._fused:
+            self._N_sf = self.maps.normal_motion_operator(self.nf)
+            self._uv_s = np.zeros((3 * s.n, 2))
+            self._uvn_f = np.zeros((f.n, 2))
+        self._un_old = np.zeros(f.n)
         self.send_motion()
         f.initialize()
         self._loads_to_structure()
@@ -141,8 +148,13 @@ class Master:
         self.u_s = self.s.get("u")
         self.v_s = self.s.get("v")
         t1 = time.perf_counter()
-        self.maps.motion(self.u_s, out=self.u_f_new)
-        self.maps.motion(self.v_s, out=self.v_f_new)
+        if self._fused:          # (un, vn) at the elements, into _uvn_f
+            self._uv_s[:, 0] = self.u_s.reshape(-1)
+            self._uv_s[:, 1] = self.v_s.reshape(-1)
+            self._uvn_f[...] = self._N_sf @ self._uv_s
+        else:
+            self.maps.motion(self.u_s, out=self.u_f_new)
+            self.maps.motion(self.v_s, out=self.v_f_new)
         self.timers.exchange += t1 - tic
         self.timers.mapping += time.perf_counter() - t1
 
@@ -160,16 +172,28 @@ class Master:
     def _motion_to_fluid(self) -> None:
         self._motion_from_structure()
         tic = time.perf_counter()
-        self.u_f[...] = self.u_f_new
-        self.v_f[...] = self.v_f_new
-        self.send_motion()
+        if self._fused:
+            self._un_f[...] = self._uvn_f[:, 0]
+            self._vn_f[...] = self._uvn_f[:, 1]
+            self.f.set("un", self._un_f)
+            self.f.set("vn", self._vn_f)
+        else:
+            self.u_f[...] = self.u_f_new
+            self.v_f[...] = self.v_f_new
+            self.send_motion()
         self.timers.exchange += time.perf_counter() - tic
+
+    def normal_displacement(self, out=None) -> np.ndarray:
+        """Normal displacement u.nc at the fluid elements (m) as last sent to the fluid."""
+        if self._fused:
+            return np.copyto(out, self._un_f) if out is not None else self._un_f.copy()
+        return np.einsum("jk,jk->j", self.u_f, self.nf, out=out)
 
     # --- one communication step ------------------------------------------------------------------------
     def step(self, dt: float) -> None:
         t = self.t
-        u_old, p_old = self._u_old, self._p_old
-        np.copyto(u_old, self.u_f)
+        un_old, p_old = self._un_old, self._p_old
+        self.normal_displacement(out=un_old)
         np.copyto(p_old, self.p_f)
         if self.implicit is not None:
             tic = time.perf_counter()
@@ -199,8 +223,7 @@ class Master:
         # over the step (at t+dt when the fluid steps first, at t otherwise) times the displacement
         # increment of the fluid elements — exact for a unit that holds its load over the step
         p_held = self.p_f if (self.order == "fluid_first" or self.implicit is not None) else p_old
-        np.subtract(self.u_f, u_old, out=u_old)
-        self.work_interface -= float(np.einsum("j,jk,jk->", p_held * self.Af, self.nf, u_old))
+        self.work_interface -= float(np.dot(p_held * self.Af, self.normal_displacement() - un_old))
         self.t = t + dt
         # blame the unit that stepped first if its outputs are bad (its inputs were finite), else the
         # other; check v too: a NaN only in v would surface a step later as a NaN pressure
