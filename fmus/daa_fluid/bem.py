@@ -21,12 +21,18 @@ tangent plane, from the centroid), H_ii = 2 pi (the principal-value double layer
 """
 from __future__ import annotations
 
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+
 import numpy as np
 import scipy.linalg as sla
 from scipy.spatial import cKDTree
 
 __all__ = ["panel_geometry", "triangle_rule", "assemble_GH", "polygon_inverse_r_integral",
-           "added_mass_operator", "BEMResult"]
+           "added_mass_operator", "cached_added_mass_operator", "BEMResult"]
 
 # Dunavant (1985) degree-5 7-point rule on the reference triangle: barycentric coordinates, weights (sum 1).
 _A1, _B1 = 0.059715871789770, 0.470142064105115
@@ -234,3 +240,47 @@ def _symmetrize_inplace(S, block=512):
             t = 0.5 * (S[i0:i1, j0:j1] + S[j0:j1, i0:i1].T)
             S[i0:i1, j0:j1] = t
             S[j0:j1, i0:i1] = t.T
+
+
+_ARRAYS = ("A", "S", "lam", "Phi", "h_rowsum")
+
+
+def operator_key(mesh, **quad) -> str:
+    """Digest of everything the added-mass operator depends on: the mesh (points, cells), the
+    quadrature options and this module's source (a changed assembly never reuses an old result)."""
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    h.update(np.ascontiguousarray(mesh.points, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.cells, dtype=np.int64).tobytes())
+    h.update(json.dumps(quad, sort_keys=True, default=str).encode())
+    return h.hexdigest()[:32]
+
+
+def cached_added_mass_operator(mesh, folder, *, max_bytes=1 << 30, keep=4, **quad):
+    """``added_mass_operator(mesh, **quad)`` through an on-disk cache: ``folder``/<key>.npz
+    (uncompressed; 16 N^2 bytes, 63 MB at N = 1,984). Results larger than ``max_bytes`` are not
+    stored; the ``keep`` most recently used files are kept. A missing, unreadable or mismatched
+    file is recomputed; an unwritable folder only costs the recomputation next time."""
+    path = Path(folder) / f"bem-{operator_key(mesh, **quad)}.npz"
+    n = mesh.n_cells
+    try:
+        with np.load(path) as z:
+            res = BEMResult(*(z[k] for k in _ARRAYS))
+        if res.lam.shape == (n,) and res.Phi.shape == (n, n):
+            os.utime(path)
+            return res
+    except Exception:    # missing, truncated, corrupted (zipfile, pickle-free npz): recompute
+        pass
+    res = added_mass_operator(mesh, **quad)
+    if res.nbytes <= max_bytes:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.{time.time_ns()}.tmp")
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **{k: getattr(res, k) for k in _ARRAYS})
+            os.replace(tmp, path)
+            old = sorted(path.parent.glob("bem-*.npz"), key=lambda q: q.stat().st_mtime, reverse=True)
+            for q in old[keep:]:
+                q.unlink(missing_ok=True)
+        except OSError:
+            pass
+    return res

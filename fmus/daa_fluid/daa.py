@@ -61,7 +61,7 @@ import math
 import numpy as np
 
 from ..geometry.checks import check_closed_oriented
-from .bem import added_mass_operator
+from .bem import added_mass_operator, cached_added_mass_operator
 from .curvature import mean_curvature
 from .incident import IncidentWave
 
@@ -104,15 +104,19 @@ class DAAFluid:
     """
 
     def __init__(self, mesh, *, rho, c, order="daa2c", wave: IncidentWave, substeps=1,
-                 p_atm=None, depth=None, gravity=9.81, p_vapour=None, free_surface=None):
+                 p_atm=None, depth=None, gravity=9.81, p_vapour=None, free_surface=None,
+                 operator_cache=None):
         """Cheap: validates and stores inputs; the BEM work happens in ``assemble()``.
 
         rho [kg/m3], c [m/s]: must equal the wave's. Cavitation floor (off when p_vapour is None):
         p + p_atm + rho g d >= p_vapour on the total gauge pressure, with d the element depth below the
         free surface: ``depth`` (scalar or (m,) array, m) if given, else from ``free_surface`` =
         (point, upward unit normal), else 0. p_atm defaults to 101325 Pa when the floor is on. The floor
-        clips the output pressure only (the DAA state is not fed back: no cavitation closure/reload)."""
+        clips the output pressure only (the DAA state is not fed back: no cavitation closure/reload).
+        ``operator_cache``: a folder where the BEM operator of this mesh is kept and reused
+        (``bem.cached_added_mass_operator``), or None (always assembled)."""
         self.mesh = mesh
+        self.operator_cache = operator_cache
         self._bem = None
         self.rho = _pos("rho", rho)
         self.c = _pos("c", c)
@@ -164,6 +168,8 @@ class DAAFluid:
             if operator.lam.shape != (m,):
                 raise ValueError(f"operator: expected a BEMResult for {m} panels, got {operator.lam.shape[0]}")
             self._bem = operator
+        elif self.order != "pwa" and self.operator_cache is not None:
+            self._bem = cached_added_mass_operator(mesh, self.operator_cache)
         elif self.order != "pwa":
             self._bem = added_mass_operator(mesh)
         if self._bem is not None:

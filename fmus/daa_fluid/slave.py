@@ -10,7 +10,9 @@ Incident wave (parameter ``history``):
   "table"        the pressure history ``pressure_table`` = {times, pressures} of the unit config
                  (build time), after the arrival at the standoff point.
 """
+import os
 from importlib import import_module
+from pathlib import Path
 
 import numpy as np
 
@@ -47,6 +49,8 @@ class DAAFluidSlave(_base.UnitSlave):
         Param("p_atm", 101325.0, "Pa", "atmospheric pressure"),
         Param("p_vapour", 2300.0, "Pa", "vapour pressure (cavitation floor)"),
         Param("gravity", 9.81, "m/s2", "gravity (hydrostatic pressure below the free surface)"),
+        Param("operator_cache", 1.0, "1", "1 = reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
+              "(default ~/.cache/undex-cosim/fmus/bem), 0 = always assemble"),
     )
 
     def _wave(self, rho, c):
@@ -81,6 +85,12 @@ class DAAFluidSlave(_base.UnitSlave):
                                       standoff_point=self.vector_param("standoff"), **kw, **common)
         raise ValueError(f"history: expected 'exponential', 'charge' or 'table', got {history!r}")
 
+    def _operator_cache(self):
+        """$UNDEX_CACHE/bem (default ~/.cache/undex-cosim/fmus/bem), or None when turned off."""
+        if self.param("operator_cache") <= 0.5:
+            return None
+        return Path(os.environ.get("UNDEX_CACHE", Path.home() / ".cache" / "undex-cosim" / "fmus")) / "bem"
+
     def make_solver(self):
         rho, c = self.param("rho"), self.param("c")
         fs = None
@@ -90,6 +100,7 @@ class DAAFluidSlave(_base.UnitSlave):
             self.mesh, rho=rho, c=c, order=self.param("order"), wave=self._wave(rho, c),
             substeps=int(self.param("substeps")),
             p_vapour=self.param("p_vapour") if self.param("cavitation") > 0.5 else None,
-            p_atm=self.param("p_atm"), gravity=self.param("gravity"), free_surface=fs)
+            p_atm=self.param("p_atm"), gravity=self.param("gravity"), free_surface=fs,
+            operator_cache=self._operator_cache())
         fluid.initialize(0.0 if self._t0 is None else self._t0)
         return fluid

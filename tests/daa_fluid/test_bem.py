@@ -99,3 +99,34 @@ def test_mean_curvature_sphere_and_capped_cylinder():
     A = m.cell_areas()
     assert (k[caps] * A[caps]).sum() / A[caps].sum() == pytest.approx(10.0, rel=1e-2)
     assert np.all(np.abs(k[caps] - 10.0) < 2.0)
+
+
+def test_operator_cache_reuses_only_the_same_mesh(tmp_path):
+    """cached_added_mass_operator: the stored operator is returned bit for bit; another mesh, a
+    corrupted file or a truncated one is recomputed; the fluid gives the same pressures either way."""
+    from fmus.daa_fluid.bem import cached_added_mass_operator
+    m = sphere(1.0, 96)
+    ref = added_mass_operator(m)
+    first = cached_added_mass_operator(m, tmp_path)
+    files = list(tmp_path.glob("bem-*.npz"))
+    assert len(files) == 1
+    again = cached_added_mass_operator(m, tmp_path)
+    for k in ("A", "S", "lam", "Phi", "h_rowsum"):
+        assert np.array_equal(getattr(first, k), getattr(ref, k))
+        assert np.array_equal(getattr(again, k), getattr(ref, k))
+    other = sphere(1.1, 96)                       # same topology, other points: a new entry
+    assert not np.array_equal(cached_added_mass_operator(other, tmp_path).S, ref.S)
+    assert len(list(tmp_path.glob("bem-*.npz"))) == 2
+    files[0].write_bytes(files[0].read_bytes()[:1000])          # truncated: recomputed and rewritten
+    assert np.array_equal(cached_added_mass_operator(m, tmp_path).Phi, ref.Phi)
+    with np.load(files[0]) as z:
+        assert np.array_equal(z["Phi"], ref.Phi)
+    wave = IncidentWave.plane((1, 0, 0), (-1.05, 0, 0), 1e6, 1e-4, c=1500.0, rho=1000.0)
+    p = []
+    for cache in (None, tmp_path):
+        f = DAAFluid(m, rho=1000.0, c=1500.0, wave=wave, operator_cache=cache)
+        f.initialize(0.0)
+        for k in range(20):
+            f.step(k * 1e-5, 1e-5, np.zeros((m.n_cells, 3)), np.zeros((m.n_cells, 3)))
+        p.append(f.p.copy())
+    assert np.abs(p[0]).max() > 1e5 and np.array_equal(p[0], p[1])
