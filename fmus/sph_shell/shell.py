@@ -15,12 +15,13 @@ import scipy.sparse as sp
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
+from . import kernels
 from .discretization import (LAYOUTS, node_areas, node_normals, node_scatter,
                              triangle_area_vectors)
 from .discretization import stress_points as make_stress_points
 from .material import ShellSection
 from .mls import mls_operators, tangent_frames
-from .rotation import cross, quaternion_matrices, quaternion_rotate, quaternion_step
+from .rotation import quaternion_matrices
 from .supports import build_projectors
 
 #: target rotary-inertia ratio J/m = AUTO_J * h² for rotary_scaling="auto" (sph_shell.md §6.3:
@@ -33,11 +34,18 @@ def _dot(a, b):
 
 
 def _csr32(A):
-    """CSR copy of a sparse matrix with int32 index arrays (faster products)."""
-    A = sp.csr_matrix(A)
+    """(indptr, indices, data) of a sparse matrix in CSR, int32 indices sorted per row (the
+    operator form of the kernels)."""
+    A = sp.csr_matrix(A, copy=True)
     A.sort_indices()
-    return sp.csr_matrix((A.data, A.indices.astype(np.int32), A.indptr.astype(np.int32)),
-                         shape=A.shape)
+    return (A.indptr.astype(np.int32), A.indices.astype(np.int32),
+            np.ascontiguousarray(A.data, dtype=float))
+
+
+def _c(a):
+    """a as a C-contiguous, writeable float64 array (copied only when it is not one)."""
+    a = np.asarray(a, dtype=float)
+    return a if a.flags.c_contiguous and a.flags.writeable else np.array(a, order="C")
 
 
 class SPHShell:
@@ -101,35 +109,35 @@ class SPHShell:
         self.n_stress = ns = len(spts["x"])
         self.stress_x = spts["x"]
         self.stress_normal = spts["normal"]
-        self.stress_weight = spts["weight"]
+        self.stress_weight = _c(spts["weight"])
         self.stress_spacing = spts["spacing"]
         self.shear_stabilization = a_s = float(shear_stabilization)
         t = self.thickness
         #: transverse-shear stiffness factor per stress point (1 without stabilization)
         self.shear_scale = t**2 / (t**2 + a_s * self.stress_spacing**2)
-        self._wq = self.stress_weight * self.shear_scale
+        self._wq = _c(self.stress_weight * self.shear_scale)
         self.stress_radius = ops["radius"]
         self.Nop = ops["N"]
         self.G1, self.G2 = ops["G1"], ops["G2"]
         self.Gop = sp.vstack([ops["G1"], ops["G2"]]).tocsr()
         self.GopT = self.Gop.T.tocsr()
         self.NopT = self.Nop.T.tocsr()
-        # hot-path operators (int32; transposes stored as their own CSR): [G1; G2] applied to
-        # [x, d], N only to d. The forward [G1; G2] product uses the CSC view of the stored
-        # transpose (same arrays, same summation order as CSR, ~1.6x faster here)
-        self._G12T = _csr32(self.GopT)
-        GT = self._G12T
-        self._G12 = sp.csc_matrix((GT.data, GT.indices, GT.indptr), shape=(2 * ns, n))
-        self._N32 = _csr32(self.Nop)
-        self._N32T = _csr32(self.NopT)
+        # hot-path operators of the kernels (CSR arrays; transposes as their own CSR) and
+        # their work arrays: conjugate forces F (2 ns, 6), Fs (ns, 3)
+        self._ops = dict(g12=_csr32(self.Gop), nop=_csr32(self.Nop), g12t=_csr32(self.GopT),
+                         nt=_csr32(self.NopT))
+        self._F, self._Fs = np.empty((2 * ns, 6)), np.empty((ns, 3))
         self._mls = ops
-        self._ref_t = self._raw_strains_t(*self._kinematics_t(X, self.D))
         # elastic fast path: closed-form section moduli, no history (only for ShellSection's
         # own resultants of an elastic material)
         self._elastic = None
         if (type(section).resultants is ShellSection.resultants
                 and getattr(section, "material", None) is not None and section.material.is_elastic):
             self._elastic = tuple(np.asarray(a, dtype=float) for a in section.elastic_moduli())
+        A, Dm, S = self._elastic or (np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((2, 2)))
+        self._moduli = (np.array([A, Dm]), _c(S))
+        self._ref = np.zeros((ns, 8))                      # raw strains at X, D (exact zero there)
+        self._ref = self._strain_array(X, self.D)
 
         # masses
         h_mean = float(np.mean(spts["spacing"]))
@@ -147,6 +155,10 @@ class SPHShell:
 
         # supports
         self._bc_nodes, self._Pv, self._Pw = build_projectors(tuple(supports), X)
+        self._Pv, self._Pw = _c(self._Pv), _c(self._Pw)
+        #: per particle: its row in _Pv/_Pw, -1 if unsupported
+        self._bc_slot = np.full(n, -1, dtype=np.int64)
+        self._bc_slot[self._bc_nodes] = np.arange(len(self._bc_nodes))
 
         # hourglass control (linear penalty on the misfit of each neighbour particle to the
         # linear MLS field of the stress point; zero for any linear displacement field)
@@ -202,91 +214,47 @@ class SPHShell:
         top = self.Gop @ np.hstack([x, d])
         return top[:ns, :3], top[ns:, :3], top[:ns, 3:], top[ns:, 3:], self.Nop @ d
 
+    def _strain_array(self, x, d):
+        """Strains E (ns, 8) [membrane, bending 1/m, shear] at x, d (kernels.strains)."""
+        E = np.empty((self.n_stress, 8))
+        self._stress_points(x, d, E, np.empty((0, 8)), np.empty((0, 6)), np.empty((0, 3)))
+        return E
+
+    def _stress_points(self, x, d, E, R, F, Fs):
+        """kernels.stress_points with this shell's operators, reference, moduli and weights."""
+        o = self._ops
+        x, d = _c(x), _c(d)
+        return kernels.stress_points(o["g12"], o["nop"], np.hstack([x, d]), d, self._ref, E,
+                                     self._moduli, R, self.stress_weight, self._wq, F, Fs)
+
     def strains(self, x=None, d=None):
         """Membrane (ns,3), bending (ns,3) 1/m, shear (ns,2) strains at the stress points (the
         arithmetic of ``internal_forces``)."""
-        x = self.x if x is None else x
-        d = self.d if d is None else d
-        e, k, g = self._raw_strains_t(*self._kinematics_t(x, d))
-        e0, k0, g0 = self._ref_t
-        return (e - e0).T, (k - k0).T, (g - g0).T
-
-    def _kinematics_t(self, x, d):
-        """Component-major stress-point kinematics: C (12, ns) with rows gx1 (0:3), dd1 (3:6),
-        gx2 (6:9), dd2 (9:12), and ds (3, ns)."""
-        ns = self.n_stress
-        xd = np.empty((self.n, 6))
-        xd[:, :3] = x
-        xd[:, 3:] = d
-        C = np.ascontiguousarray((self._G12 @ xd).reshape(2, ns, 6).transpose(0, 2, 1)).reshape(12, ns)
-        return C, np.ascontiguousarray((self._N32 @ d).T)
-
-    @staticmethod
-    def _raw_strains_t(C, ds):
-        """(e (3, ns), k (3, ns), g (2, ns)) before the reference subtraction, component-major
-        (the same arithmetic for the reference and the current state: exactly zero at X, D)."""
-        L = C.reshape(4, 3, -1)                           # gx1, dd1, gx2, dd2
-        G = np.einsum("ics,jcs->ijs", L[0::2], L)         # G[i, j] = (gx1, gx2)[i] . L[j]
-        e = np.stack([0.5 * G[0, 0], 0.5 * G[1, 2], G[0, 2]])
-        k = np.stack([G[0, 1], G[1, 3], G[0, 3] + G[1, 1]])
-        g = np.einsum("ics,cs->is", L[0::2], ds)
-        return e, k, g
+        E = self._strain_array(self.x if x is None else x, self.d if d is None else d)
+        return np.ascontiguousarray(E[:, :3]), np.ascontiguousarray(E[:, 3:6]), np.ascontiguousarray(E[:, 6:])
 
     def internal_forces(self, x, d, state):
         """(f_int (n,3) N, m_int (n,3) N·m, new_state, dissipation (ns,) J/m²) at x, d.
 
         f_int/m_int are the exact transpose of the strain operator: the internal power is
-        sum(f_int·v + m_int·omega) for x' = v, d' = omega × d. Stress-point quantities are
-        handled component-major ((3, ns) blocks) to keep the element-wise work contiguous."""
-        ns = self.n_stress
-        C, ds = self._kinematics_t(x, d)
-        gx1, dd1, gx2, dd2 = C[0:3], C[3:6], C[6:9], C[9:12]
-        e, k, g = self._raw_strains_t(C, ds)
-        e0, k0, g0 = self._ref_t
-        e -= e0
-        k -= k0
-        g -= g0
+        sum(f_int·v + m_int·omega) for x' = v, d' = omega × d (kernels: stress-point forces,
+        then their transposed scatter to the particles)."""
+        x, d = _c(x), _c(d)
+        o, F, Fs, none = self._ops, self._F, self._Fs, np.empty((0, 8))
         if self._elastic is not None:
-            if not np.isfinite(e.sum() + k.sum() + g.sum()):
-                self.section.resultants(e.T, k.T, g.T, state)        # raises the section's error
-            A, Dm, S = self._elastic
-            Nr, Mr, Qr = A @ e, Dm @ k, S @ g
-            new_state, dissip = state, np.zeros(ns)
+            if not self._stress_points(x, d, none, none, F, Fs):
+                self.section.resultants(*self.strains(x, d), state)   # raises the section's error
+            new_state, dissip = state, np.zeros(self.n_stress)
         else:
-            Nr, Mr, Qr, new_state, dissip = self.section.resultants(e.T, k.T, g.T, state)
-            Nr, Mr, Qr = Nr.T, Mr.T, Qr.T
+            Nr, Mr, Qr, new_state, dissip = self.section.resultants(*self.strains(x, d), state)
+            self._stress_points(x, d, none, np.hstack([Nr, Mr, Qr]), F, Fs)
             dissip = np.asarray(dissip, dtype=float)
-        Nr = Nr * self.stress_weight
-        Mr = Mr * self.stress_weight
-        Qr = Qr * self._wq
-        N11, N22, N12 = Nr
-        M11, M22, M12 = Mr
-        Q1, Q2 = Qr
-        F = np.empty((12, ns))                   # conjugate to gx1, dd1, gx2, dd2
-        F1, Fd1, F2, Fd2 = F[0:3], F[3:6], F[6:9], F[9:12]
-        tmp = np.empty((3, ns))
-        mul = np.multiply
-
-        def acc(out, terms):                     # out = sum of coefficient (ns,) * vector (3, ns)
-            mul(terms[0][0], terms[0][1], out=out)
-            for c, vec in terms[1:]:
-                mul(c, vec, out=tmp)
-                out += tmp
-        acc(F1, ((N11, gx1), (N12, gx2), (M11, dd1), (M12, dd2), (Q1, ds)))
-        acc(Fd1, ((M11, gx1), (M12, gx2)))
-        acc(F2, ((N12, gx1), (N22, gx2), (M12, dd1), (M22, dd2), (Q2, ds)))
-        acc(Fd2, ((M12, gx1), (M22, gx2)))
-        Fs = np.empty((3, ns))
-        acc(Fs, ((Q1, gx1), (Q2, gx2)))
-        out = self._G12T @ np.ascontiguousarray(F.reshape(2, 6, ns).transpose(0, 2, 1)).reshape(2 * ns, 6)
-        f = out[:, :3]
-        gd = out[:, 3:]
-        gd += self._N32T @ np.ascontiguousarray(Fs.T)
+        fh = gh = np.empty((0, 3))
         if self._H is not None:
-            fh, gh = self._hourglass_forces(x - self.X, d - self.D)
-            f = f + fh
-            gd = gd + gh
-        return np.ascontiguousarray(f), cross(d, gd), new_state, dissip
+            fh, gh = (_c(a) for a in self._hourglass_forces(x - self.X, d - self.D))
+        f, m = np.empty((self.n, 3)), np.empty((self.n, 3))
+        kernels.particle_forces(o["g12t"], o["nt"], F, Fs, d, fh, gh, f, m)
+        return f, m, new_state, dissip
 
     # ------------------------------------------------------------------ linearised operator
     def linear_forces(self, du, dphi):
@@ -447,11 +415,8 @@ class SPHShell:
         return f
 
     def _constrain(self, v, w):
-        w -= _dot(w, self.d)[:, None] * self.d
-        if len(self._bc_nodes):
-            i = self._bc_nodes
-            v[i] = np.einsum("kij,kj->ki", self._Pv, v[i])
-            w[i] = np.einsum("kij,kj->ki", self._Pw, w[i])
+        """In place: w ⟂ d, then v, w projected on the supports."""
+        kernels.constrain(v, w, _c(self.d), self._bc_slot, self._Pv, self._Pw)
 
     def apply_supports(self):
         """Project the current v, omega on the supports (call after setting initial velocities)."""
@@ -484,7 +449,9 @@ class SPHShell:
         nsub = self.n_substeps(dt)
         h = dt / nsub
         self.f_ext = self._external(pressure, forces)
-        self.m_ext = np.zeros((self.n, 3)) if moments is None else moments
+        self.m_ext = np.zeros((self.n, 3)) if moments is None else _c(moments)
+        for key in ("x", "v", "d", "omega", "q", "f_int", "m_int"):     # the kernels' layout
+            setattr(self, key, _c(getattr(self, key)))
         self._acc = self._accelerations(self.f_ext, self.f_int, self.m_int)
         # without pressure the external force is the same array in every sub-step
         fixed = self.f_ext if pressure is None else None
@@ -493,59 +460,36 @@ class SPHShell:
         self.t = t + dt
 
     def _accelerations(self, f_ext, f_int, m_int):
-        a = f_ext - f_int
-        a /= self.mass[:, None]
-        alpha = self.m_ext - m_int
-        alpha /= self.inertia[:, None]
-        alpha -= _dot(alpha, self.d)[:, None] * self.d
+        a, alpha = np.empty((self.n, 3)), np.empty((self.n, 3))
+        kernels.accelerations(_c(f_ext), _c(f_int), _c(self.m_ext), _c(m_int), self.mass,
+                              self.inertia, _c(self.d), a, alpha)
         return a, alpha
 
     def _substep(self, h, pressure, forces, fixed=None):
-        c, hh = self.damping, 0.5 * h
+        """One central-difference step of length h s (kernels.predict, internal forces,
+        kernels.correct, work increments)."""
+        c, n = self.damping, self.n
         a, alpha = self._acc
-        if c > 0.0:
-            vh = self.v * (1.0 - c * hh)
-            wh = self.omega * (1.0 - c * hh)
-            vh += hh * a
-            wh += hh * alpha
-        else:
-            vh = hh * a
-            vh += self.v
-            wh = hh * alpha
-            wh += self.omega
-        self._constrain(vh, wh)
-        dx = h * vh
-        th = h * wh
-        self.x = self.x + dx
-        self.q = quaternion_step(self.q, th)
-        self.d = quaternion_rotate(self.q, self.D)
-        f_int, m_int, state, dissip = self.internal_forces(self.x, self.d, self.section_state)
+        sup = (self._bc_slot, self._Pv, self._Pw)
+        vh, wh, x, d = (np.empty((n, 3)) for _ in range(4))
+        q = np.empty((n, 4))
+        kernels.predict(h, c, self.v, self.omega, a, alpha, self.x, self.q, self.d, self.D, *sup,
+                        vh, wh, x, q, d)
+        self.x, self.q, self.d = x, q, d
+        f_int, m_int, state, dissip = self.internal_forces(x, d, self.section_state)
         f_ext = self._external(pressure, forces) if fixed is None else fixed
-        a, alpha = self._accelerations(f_ext, f_int, m_int)
-        v = hh * a
-        v += vh
-        w = hh * alpha
-        w += wh
-        if c > 0.0:
-            v /= 1.0 + c * hh
-            w /= 1.0 + c * hh
-        self._constrain(v, w)
+        a, alpha, v, w = (np.empty((n, 3)) for _ in range(4))
+        wi, we, wd = kernels.correct(h, c, vh, wh, f_ext, f_int, self.m_ext, m_int, self.mass,
+                                     self.inertia, d, *sup, self.f_ext, self.f_int, self.m_int,
+                                     a, alpha, v, w)
         W = self._W
-        dxf, thf = dx.ravel(), th.ravel()
-        W["internal"] += 0.5 * float(np.dot(self.f_int.ravel(), dxf) + np.dot(f_int.ravel(), dxf)
-                                     + np.dot(self.m_int.ravel(), thf) + np.dot(m_int.ravel(), thf))
-        if fixed is None:
-            W["external"] += 0.5 * float(np.dot(self.f_ext.ravel(), dxf) + np.dot(f_ext.ravel(), dxf))
-        else:
-            W["external"] += float(np.dot(f_ext.ravel(), dxf))
-        W["external"] += float(np.dot(self.m_ext.ravel(), thf))
+        W["internal"] += wi
+        W["external"] += we
         if dissip is not None and self._elastic is None:
-            W["plastic"] += float(np.dot(self.stress_weight, dissip))
+            W["plastic"] += float(np.sum(self.stress_weight * dissip))
         if c > 0.0:
-            W["damping"] += c * h * float(np.dot(self.mass, _dot(vh, vh))
-                                          + np.dot(self.inertia, _dot(wh, wh)))
+            W["damping"] += c * h * wd
         self.v, self.omega = v, w
         self.f_int, self.m_int, self.f_ext = f_int, m_int, f_ext
         self.section_state = state
         self._acc = (a, alpha)
-

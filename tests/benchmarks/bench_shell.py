@@ -22,36 +22,47 @@ from shell_cases import (cantilever_exact, cantilever_strip, linear_static,  # n
                          scordelis_lo, section, sphere_breathing, ss_plate)
 
 
+def _best_time(sh, n_steps, **step_kw):
+    """Best of 3 wall times (s) of n_steps sub-steps in one sub-cycled step (shared machine)."""
+    dt = sh.safety * sh.stable_dt
+    el = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sh.step(sh.t, n_steps * dt, **step_kw)
+        el = min(el, time.perf_counter() - t0)
+    return el
+
+
 def timing():
-    print("== cost per step (steel plate, t = 10 mm, elastic, no loads; two_per_cell, support 2) ==")
+    """Cost per particle-step, elastic and elastoplastic (numba kernels, numba's default
+    threads; the first row's build includes loading the compiled kernels from the cache)."""
+    print("== cost per step (steel plate, t = 10 mm, no loads; two_per_cell, support 2; "
+          "plastic: sigma_y 250 MPa, H 1 GPa, 5 layers, yielding) ==")
     print(f"{'particles':>9} {'stress pts':>10} {'nnz(N)':>9} {'build s':>8} {'ms/step':>8} "
-          f"{'us/particle-step':>17} {'Mparticle-steps/s':>18}")
+          f"{'us/particle-step':>17} {'Mparticle-steps/s':>18} {'plastic ms/step':>16} "
+          f"{'plastic Mp-s/s':>15} {'yielded':>8}")
     for nx in (22, 45, 71, 100, 141):
         m = plate(1.0, 1.0, nx, nx)
         t0 = time.perf_counter()
         sh = SPHShell(m, section(t=0.01))
         tb = time.perf_counter() - t0
         sh.v[:, 2] = 1e-3 * np.sin(np.pi * (sh.X[:, 0] + 0.5))
-        dt = sh.safety * sh.stable_dt
-        sh.step(0.0, dt)
+        sh.step(0.0, sh.safety * sh.stable_dt)
         n_steps = max(20, int(1e6 / sh.n))
-        el = math.inf
-        for _ in range(3):                           # best of 3 (the machine is shared)
-            t0 = time.perf_counter()
-            sh.step(sh.t, n_steps * dt)              # sub-cycled: n_steps sub-steps in one call
-            el = min(el, time.perf_counter() - t0)
+        el = _best_time(sh, n_steps)
+        sp = SPHShell(m, section(t=0.01, sigma_y=250e6, H=1e9))
+        sp.v[:, 2] = 20.0 * np.sin(np.pi * (sp.X[:, 0] + 0.5))
+        sp.step(0.0, 20 * sp.safety * sp.stable_dt)     # into the plastic range
+        n_pl = max(10, n_steps // 4)
+        ep = _best_time(sp, n_pl)
+        yielded = np.mean(sp.section_state["alpha"].max(axis=1) > 0)
         print(f"{sh.n:9d} {sh.n_stress:10d} {sh.Nop.nnz:9d} {tb:8.2f} {1e3 * el / n_steps:8.3f} "
-              f"{1e6 * el / n_steps / sh.n:17.3f} {n_steps * sh.n / el / 1e6:18.3f}")
+              f"{1e6 * el / n_steps / sh.n:17.3f} {n_steps * sh.n / el / 1e6:18.3f} "
+              f"{1e3 * ep / n_pl:16.3f} {n_pl * sp.n / ep / 1e6:15.3f} {100 * yielded:7.0f}%")
     # the coupled use case: capped cylinder (bench_cylinder mesh), t = 5 mm, follower pressure
     sh = SPHShell(capped_cylinder(1.2, 0.1, 0.024, n_circ=32), section(t=0.005))
-    p = 1e5 * np.ones(sh.n)
-    dt = sh.safety * sh.stable_dt
     n_steps = 300
-    el = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        sh.step(sh.t, n_steps * dt, pressure=p)
-        el = min(el, time.perf_counter() - t0)
+    el = _best_time(sh, n_steps, pressure=1e5 * np.ones(sh.n))
     print(f"capped cylinder with pressure: {sh.n} particles, {1e3 * el / n_steps:.3f} ms/step, "
           f"{n_steps * sh.n / el / 1e6:.3f} Mparticle-steps/s")
 

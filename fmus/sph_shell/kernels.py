@@ -1,0 +1,274 @@
+"""Parallel numba kernels of the shell's time loop (stress-point forces, particle updates).
+
+Sparse operators are CSR triples ``(indptr, indices, data)`` with int32 indices sorted per row;
+every product runs in parallel over its output rows (no atomics) and sums a row in index order,
+as scipy's CSR product does.  Conjugate forces of a stress point s are stored as F (2 ns, 6):
+row s = (F1, Fd1) conjugate to (gx1, dd1), row ns + s = (F2, Fd2) conjugate to (gx2, dd2), and
+Fs (ns, 3) conjugate to the interpolated director ds.  Strains E (ns, 8): membrane [e11, e22,
+2e12], bending [k11, k22, 2k12] (1/m), transverse shear [2e13, 2e23].  Compiled on first use and
+cached next to this file (``__pycache__``); threads: numba's default (one per core).
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+_PAR = dict(cache=True, parallel=True, fastmath=False)
+# explicit signatures of the small helpers (one compilation each, whatever the caller's index
+# type: the parallel loops' indices are uint64, the serial ones int64); the per-point helpers
+# are called with int64 indices (np.int64(i)) for the same reason
+_CSR = "Tuple((int32[::1], int32[::1], float64[::1]))"
+
+
+# ---------------------------------------------------------------------- per-point helpers
+@njit(f"UniTuple(float64, 3)({_CSR}, int64, float64[:, ::1])", cache=True)
+def _row(op, r, a):
+    """Row r of the CSR operator op applied to a (m, 3): three sums in index order.  (No
+    array views inside the parallel loops: their reference counts would be contended.)"""
+    indptr, indices, data = op
+    s0 = s1 = s2 = 0.0
+    for p in range(indptr[r], indptr[r + 1]):
+        j = indices[p]
+        c = data[p]
+        s0 += c * a[j, 0]
+        s1 += c * a[j, 1]
+        s2 += c * a[j, 2]
+    return s0, s1, s2
+
+
+@njit(f"UniTuple(float64, 6)({_CSR}, int64, float64[:, ::1])", cache=True)
+def _row6(op, r, a):
+    """Row r of the CSR operator op applied to a (m, 6): six sums in index order (unrolled, as
+    _row: the accumulators stay in registers)."""
+    indptr, indices, data = op
+    s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+    for p in range(indptr[r], indptr[r + 1]):
+        j = indices[p]
+        c = data[p]
+        s0 += c * a[j, 0]
+        s1 += c * a[j, 1]
+        s2 += c * a[j, 2]
+        s3 += c * a[j, 3]
+        s4 += c * a[j, 4]
+        s5 += c * a[j, 5]
+    return s0, s1, s2, s3, s4, s5
+
+
+@njit(cache=True)
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit("UniTuple(float64, 3)(float64[:, :, ::1], int64, float64, float64, float64)", cache=True)
+def _mat3(A, k, a, b, c):
+    """A[k] (3, 3) of a stack A (K, 3, 3) times (a, b, c)."""
+    return (A[k, 0, 0] * a + A[k, 0, 1] * b + A[k, 0, 2] * c,
+            A[k, 1, 0] * a + A[k, 1, 1] * b + A[k, 1, 2] * c,
+            A[k, 2, 0] * a + A[k, 2, 1] * b + A[k, 2, 2] * c)
+
+
+@njit(cache=True)
+def _stress_point(s, g12, nop, xd, d, ref, E, moduli, R, w, wq, F, Fs):
+    """Stress point s of ``stress_points`` (one function: fewer, larger functions compile
+    faster); returns 1 if a strain is not finite, else 0."""
+    ns = ref.shape[0]
+    g1, g2 = _row6(g12, s, xd), _row6(g12, ns + s, xd)
+    gx1, dd1, gx2, dd2, ds = g1[:3], g1[3:], g2[:3], g2[3:], _row(nop, s, d)
+    e = (0.5 * _dot(gx1, gx1) - ref[s, 0], 0.5 * _dot(gx2, gx2) - ref[s, 1],
+         _dot(gx1, gx2) - ref[s, 2], _dot(gx1, dd1) - ref[s, 3], _dot(gx2, dd2) - ref[s, 4],
+         (_dot(gx1, dd2) + _dot(gx2, dd1)) - ref[s, 5], _dot(gx1, ds) - ref[s, 6],
+         _dot(gx2, ds) - ref[s, 7])
+    bad = 0
+    for k in range(8):
+        if E.shape[0] > 0:
+            E[s, k] = e[k]
+        if not math.isfinite(e[k]):
+            bad = 1
+    if F.shape[0] == 0:
+        return bad
+    ws, wqs = w[s], wq[s]                    # weighted resultants N (N), M (N·m), Q (N)
+    if R.shape[0] > 0:
+        N11, N22, N12, M11, M22, M12 = (R[s, 0] * ws, R[s, 1] * ws, R[s, 2] * ws, R[s, 3] * ws,
+                                        R[s, 4] * ws, R[s, 5] * ws)
+        Q1, Q2 = R[s, 6] * wqs, R[s, 7] * wqs
+    else:
+        AD, S = moduli
+        N11, N22, N12 = _mat3(AD, 0, e[0], e[1], e[2])
+        M11, M22, M12 = _mat3(AD, 1, e[3], e[4], e[5])
+        N11, N22, N12, M11, M22, M12 = N11 * ws, N22 * ws, N12 * ws, M11 * ws, M22 * ws, M12 * ws
+        Q1 = (S[0, 0] * e[6] + S[0, 1] * e[7]) * wqs
+        Q2 = (S[1, 0] * e[6] + S[1, 1] * e[7]) * wqs
+    for c in range(3):
+        F[s, c] = N11 * gx1[c] + N12 * gx2[c] + M11 * dd1[c] + M12 * dd2[c] + Q1 * ds[c]
+        F[s, 3 + c] = M11 * gx1[c] + M12 * gx2[c]
+        F[ns + s, c] = N12 * gx1[c] + N22 * gx2[c] + M12 * dd1[c] + M22 * dd2[c] + Q2 * ds[c]
+        F[ns + s, 3 + c] = M12 * gx1[c] + M22 * gx2[c]
+        Fs[s, c] = Q1 * gx1[c] + Q2 * gx2[c]
+    return 0
+
+
+@njit(**_PAR)
+def stress_points(g12, nop, xd, d, ref, E, moduli, R, w, wq, F, Fs):
+    """Strains and conjugate forces of every stress point at xd = [x (m), d] (n, 6), d (n, 3).
+
+    Kinematics: rows s and ns + s of [G1; G2] applied to xd, row s of N applied to d.  Strains
+    minus ref (ns, 8) into E (ns, 8), skipped if E is empty; forces F, Fs from the resultants
+    R (ns, 8) [N (N/m), M (N), Q (N/m)] weighted by w (ns,) m² (wq for Q), or, if R is empty,
+    from the elastic section moduli = ([A, D] (2, 3, 3), S (2, 2)) (N/m, N·m, N/m) acting on
+    the strains; skipped if F is empty.  Returns False if a strain is not finite."""
+    bad = 0
+    for s in prange(ref.shape[0]):
+        bad += _stress_point(np.int64(s), g12, nop, xd, d, ref, E, moduli, R, w, wq, F, Fs)
+    return bad == 0
+
+
+# ---------------------------------------------------------------------- particle kernels
+@njit(**_PAR)
+def particle_forces(g12t, nt, F, Fs, d, fh, gh, f, m):
+    """f = [G1; G2]ᵀ F[:, :3] (+ fh) N and m = d × ([G1; G2]ᵀ F[:, 3:] + Nᵀ Fs (+ gh)) N·m per
+    particle; fh, gh (n, 3) extra forces / director forces, or empty."""
+    extra = fh.shape[0] > 0
+    for i in prange(f.shape[0]):
+        a0, a1, a2, a3, a4, a5 = _row6(g12t, i, F)
+        b0, b1, b2 = _row(nt, i, Fs)
+        g0, g1, g2 = a3 + b0, a4 + b1, a5 + b2
+        if extra:
+            a0, a1, a2 = a0 + fh[i, 0], a1 + fh[i, 1], a2 + fh[i, 2]
+            g0, g1, g2 = g0 + gh[i, 0], g1 + gh[i, 1], g2 + gh[i, 2]
+        f[i, 0], f[i, 1], f[i, 2] = a0, a1, a2
+        m[i, 0] = d[i, 1] * g2 - d[i, 2] * g1
+        m[i, 1] = d[i, 2] * g0 - d[i, 0] * g2
+        m[i, 2] = d[i, 0] * g1 - d[i, 1] * g0
+
+
+@njit(cache=True)
+def _constrain_i(i, v, w, d, slot, Pv, Pw):
+    """Drilling part of w[i] removed (w ⟂ d[i]), then the support projectors of particle i."""
+    wd = w[i, 0] * d[i, 0] + w[i, 1] * d[i, 1] + w[i, 2] * d[i, 2]
+    for c in range(3):
+        w[i, c] -= wd * d[i, c]
+    k = slot[i]
+    if k >= 0:
+        v0, v1, v2 = _mat3(Pv, k, v[i, 0], v[i, 1], v[i, 2])
+        w0, w1, w2 = _mat3(Pw, k, w[i, 0], w[i, 1], w[i, 2])
+        v[i, 0], v[i, 1], v[i, 2] = v0, v1, v2
+        w[i, 0], w[i, 1], w[i, 2] = w0, w1, w2
+
+
+@njit(cache=True)
+def _quaternion_step(q, i, tx, ty, tz):
+    """Normalized exp(θ/2) ⊗ q[i] for the rotation vector θ = (tx, ty, tz) rad."""
+    th = math.sqrt(tx * tx + ty * ty + tz * tz)
+    half = 0.5 * th
+    s = 0.5 - th**2 / 48.0 if th < 1e-4 else math.sin(half) / th
+    pw, px, py, pz = math.cos(half), s * tx, s * ty, s * tz
+    qw, qx, qy, qz = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+    w = pw * qw - (px * qx + py * qy + pz * qz)
+    x = pw * qx + qw * px + (py * qz - pz * qy)
+    y = pw * qy + qw * py + (pz * qx - px * qz)
+    z = pw * qz + qw * pz + (px * qy - py * qx)
+    nrm = math.sqrt(w * w + x * x + y * y + z * z)
+    return w / nrm, x / nrm, y / nrm, z / nrm
+
+
+@njit(cache=True)
+def _rotate(w, x, y, z, a):
+    """Vector a (3-tuple) rotated by the unit quaternion (w, x, y, z)."""
+    c0 = 2.0 * (y * a[2] - z * a[1])
+    c1 = 2.0 * (z * a[0] - x * a[2])
+    c2 = 2.0 * (x * a[1] - y * a[0])
+    return (a[0] + w * c0 + (y * c2 - z * c1), a[1] + w * c1 + (z * c0 - x * c2),
+            a[2] + w * c2 + (x * c1 - y * c0))
+
+
+@njit(cache=True)
+def constrain(v, w, d, slot, Pv, Pw):
+    """In place: w ⟂ d, then v, w projected on the supports (slot (n,) index into Pv, Pw
+    (k, 3, 3) or -1)."""
+    for i in range(v.shape[0]):
+        _constrain_i(i, v, w, d, slot, Pv, Pw)
+
+
+@njit(cache=True)
+def _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d, a, alpha):
+    """a[i] = (f_ext - f_int)/mass m/s², alpha[i] = (m_ext - m_int)/inertia ⟂ d[i] rad/s²."""
+    for k in range(3):
+        a[i, k] = (f_ext[i, k] - f_int[i, k]) / mass[i]
+        alpha[i, k] = (m_ext[i, k] - m_int[i, k]) / inertia[i]
+    ad = alpha[i, 0] * d[i, 0] + alpha[i, 1] * d[i, 1] + alpha[i, 2] * d[i, 2]
+    for k in range(3):
+        alpha[i, k] -= ad * d[i, k]
+
+
+@njit(cache=True)
+def accelerations(f_ext, f_int, m_ext, m_int, mass, inertia, d, a, alpha):
+    """Accelerations a (n, 3) m/s², alpha (n, 3) rad/s² (into a, alpha; see _accelerations_i)."""
+    for i in range(a.shape[0]):
+        _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d, a, alpha)
+
+
+@njit(cache=True)
+def _predict_i(i, h, c, v, omega, a, alpha, x, q, d, D, slot, Pv, Pw, vh, wh, x1, q1, d1):
+    """Particle i of ``predict``."""
+    hh = 0.5 * h
+    for k in range(3):
+        if c > 0.0:
+            vh[i, k] = v[i, k] * (1.0 - c * hh) + hh * a[i, k]
+            wh[i, k] = omega[i, k] * (1.0 - c * hh) + hh * alpha[i, k]
+        else:
+            vh[i, k] = hh * a[i, k] + v[i, k]
+            wh[i, k] = hh * alpha[i, k] + omega[i, k]
+    _constrain_i(i, vh, wh, d, slot, Pv, Pw)
+    for k in range(3):
+        x1[i, k] = x[i, k] + h * vh[i, k]
+    qw, qx, qy, qz = _quaternion_step(q, i, h * wh[i, 0], h * wh[i, 1], h * wh[i, 2])
+    q1[i, 0], q1[i, 1], q1[i, 2], q1[i, 3] = qw, qx, qy, qz
+    d1[i, 0], d1[i, 1], d1[i, 2] = _rotate(qw, qx, qy, qz, (D[i, 0], D[i, 1], D[i, 2]))
+
+
+@njit(**_PAR)
+def predict(h, c, v, omega, a, alpha, x, q, d, D, slot, Pv, Pw, vh, wh, x1, q1, d1):
+    """First half of a central-difference step of length h s with damping c 1/s: half-step
+    velocities vh, wh (constrained on the current d), positions x1, quaternions q1, directors
+    d1 = q1 D."""
+    for i in prange(v.shape[0]):
+        _predict_i(np.int64(i), h, c, v, omega, a, alpha, x, q, d, D, slot, Pv, Pw, vh, wh, x1,
+                   q1, d1)
+
+
+@njit(cache=True)
+def _correct_i(i, h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv, Pw,
+               f_ext0, f_int0, m_int0, a, alpha, v, w):
+    """Particle i of ``correct``; returns its (internal, external, damping) work terms."""
+    hh = 0.5 * h
+    _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d, a, alpha)
+    pi = pe = pd = 0.0
+    for k in range(3):
+        v[i, k] = hh * a[i, k] + vh[i, k]
+        w[i, k] = hh * alpha[i, k] + wh[i, k]
+        if c > 0.0:
+            v[i, k] /= 1.0 + c * hh
+            w[i, k] /= 1.0 + c * hh
+        dx, th = h * vh[i, k], h * wh[i, k]
+        pi += (f_int0[i, k] + f_int[i, k]) * dx + (m_int0[i, k] + m_int[i, k]) * th
+        pe += 0.5 * (f_ext0[i, k] + f_ext[i, k]) * dx + m_ext[i, k] * th
+        pd += mass[i] * vh[i, k] ** 2 + inertia[i] * wh[i, k] ** 2
+    _constrain_i(i, v, w, d, slot, Pv, Pw)
+    return 0.5 * pi, pe, pd
+
+
+@njit(**_PAR)
+def correct(h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv, Pw,
+            f_ext0, f_int0, m_int0, a, alpha, v, w):
+    """Second half of the step: accelerations a, alpha from the new forces, velocities v, w
+    (damped, constrained on the new d).  Returns the work increments (J) of the step:
+    internal and external (trapezoidal in the old f_ext0, f_int0, m_int0 and new forces,
+    m_ext held) and the damping sum Σ (m vh² + J wh²) (times c h by the caller)."""
+    wi = we = wd = 0.0
+    for i in prange(v.shape[0]):
+        pi, pe, pd = _correct_i(np.int64(i), h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass,
+                                inertia, d, slot, Pv, Pw, f_ext0, f_int0, m_int0, a, alpha, v, w)
+        wi += pi
+        we += pe
+        wd += pd
+    return wi, we, wd

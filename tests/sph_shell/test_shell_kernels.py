@@ -1,0 +1,165 @@
+"""The numba kernels of the time loop against the scipy/numpy formulation they replace (sparse
+products with the shell's own Gop, Nop, GopT, NopT; rotation.py's quaternion update): strains,
+internal forces (elastic, elastoplastic, hourglass, shear stabilization) and whole steps agree
+to round-off (1e-13 relative)."""
+import copy
+
+import numpy as np
+import pytest
+
+from fmus.geometry.generators import cube_sphere, plate
+from fmus.sph_shell import SPHShell
+from fmus.sph_shell.rotation import quaternion_rotate, quaternion_step
+from shell_cases import section, ss_plate
+
+TOL = 1e-13
+
+
+def _close(a, b, tol=TOL):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    assert np.abs(a - b).max() <= tol * max(np.abs(b).max(), 1e-300)
+
+
+def _raw_strains(sh, x, d):
+    """(ns, 8) strains before the reference subtraction, with scipy's sparse products."""
+    ns = sh.n_stress
+    top = sh.Gop @ np.hstack([x, d])
+    gx1, dd1, gx2, dd2 = top[:ns, :3], top[:ns, 3:], top[ns:, :3], top[ns:, 3:]
+    ds = sh.Nop @ d
+    dot = lambda a, b: np.einsum("ij,ij->i", a, b)
+    return np.column_stack([0.5 * dot(gx1, gx1), 0.5 * dot(gx2, gx2), dot(gx1, gx2),
+                            dot(gx1, dd1), dot(gx2, dd2), dot(gx1, dd2) + dot(gx2, dd1),
+                            dot(gx1, ds), dot(gx2, ds)]), (gx1, dd1, gx2, dd2, ds)
+
+
+def reference_strains(sh, x, d):
+    raw, _ = _raw_strains(sh, x, d)
+    return raw - _raw_strains(sh, sh.X, sh.D)[0]
+
+
+def reference_internal_forces(sh, x, d, state):
+    """f_int, m_int, new state, dissipation: the scipy/numpy path (B^T of the strain operator)."""
+    raw, (gx1, dd1, gx2, dd2, ds) = _raw_strains(sh, x, d)
+    E = raw - _raw_strains(sh, sh.X, sh.D)[0]
+    N, M, Q, new_state, dissip = sh.section.resultants(E[:, :3], E[:, 3:6], E[:, 6:], state)
+    w = sh.stress_weight[:, None]
+    N, M, Q = N * w, M * w, Q * (w * sh.shear_scale[:, None])
+    c = lambda R, i: R[:, i:i + 1]
+    F1 = c(N, 0) * gx1 + c(N, 2) * gx2 + c(M, 0) * dd1 + c(M, 2) * dd2 + c(Q, 0) * ds
+    F2 = c(N, 2) * gx1 + c(N, 1) * gx2 + c(M, 2) * dd1 + c(M, 1) * dd2 + c(Q, 1) * ds
+    Fd1 = c(M, 0) * gx1 + c(M, 2) * gx2
+    Fd2 = c(M, 2) * gx1 + c(M, 1) * gx2
+    Fs = c(Q, 0) * gx1 + c(Q, 1) * gx2
+    out = sh.GopT @ np.vstack([np.hstack([F1, Fd1]), np.hstack([F2, Fd2])])
+    f, gd = out[:, :3], out[:, 3:] + sh.NopT @ Fs
+    if sh._H is not None:
+        fh, gh = sh._hourglass_forces(x - sh.X, d - sh.D)
+        f, gd = f + fh, gd + gh
+    return f, np.cross(d, gd), new_state, np.asarray(dissip, dtype=float)
+
+
+def _constrain(sh, v, w, d):
+    w -= np.einsum("ij,ij->i", w, d)[:, None] * d
+    i = sh._bc_nodes
+    if len(i):
+        v[i] = np.einsum("kij,kj->ki", sh._Pv, v[i])
+        w[i] = np.einsum("kij,kj->ki", sh._Pw, w[i])
+
+
+def _accelerations(sh, f_ext, f_int, m_ext, m_int, d):
+    a = (f_ext - f_int) / sh.mass[:, None]
+    alpha = (m_ext - m_int) / sh.inertia[:, None]
+    return a, alpha - np.einsum("ij,ij->i", alpha, d)[:, None] * d
+
+
+def reference_step(sh, h, pressure=None, forces=None):
+    """One sub-step of length h (s) of the velocity-Verlet scheme with numpy and scipy only;
+    returns x, v, d, omega, q and the work increments (internal, external, damping)."""
+    c, hh = sh.damping, 0.5 * h
+    f_ext = sh._external(pressure, forces)
+    a, alpha = _accelerations(sh, f_ext, sh.f_int, sh.m_ext, sh.m_int, sh.d)
+    vh = sh.v * (1.0 - c * hh) + hh * a
+    wh = sh.omega * (1.0 - c * hh) + hh * alpha
+    _constrain(sh, vh, wh, sh.d)
+    dx, th = h * vh, h * wh
+    x = sh.x + dx
+    q = quaternion_step(sh.q, th)
+    d = quaternion_rotate(q, sh.D)
+    f_int, m_int, _, _ = reference_internal_forces(sh, x, d, sh.section_state)
+    sh.x = x                                    # the follower pressure acts at the new x
+    f_ext1 = sh._external(pressure, forces) if pressure is not None else f_ext
+    a, alpha = _accelerations(sh, f_ext1, f_int, sh.m_ext, m_int, d)
+    v = (vh + hh * a) / (1.0 + c * hh)
+    w = (wh + hh * alpha) / (1.0 + c * hh)
+    _constrain(sh, v, w, d)
+    W = (0.5 * np.sum((sh.f_int + f_int) * dx + (sh.m_int + m_int) * th),
+         np.sum(0.5 * (f_ext + f_ext1) * dx + sh.m_ext * th),
+         c * h * np.sum(sh.mass[:, None] * vh**2 + sh.inertia[:, None] * wh**2))
+    return x, v, d, w, q, W
+
+
+def _deformed(sh, seed=0, amp=0.05):
+    rng = np.random.default_rng(seed)
+    x = sh.X + amp * rng.standard_normal(sh.X.shape)
+    d = sh.D + 2 * amp * rng.standard_normal(sh.D.shape)
+    return x, d / np.linalg.norm(d, axis=1)[:, None]
+
+
+SHELLS = {
+    "sphere": lambda: SPHShell(cube_sphere(1.0, 4), section(t=0.02)),
+    "plastic": lambda: SPHShell(cube_sphere(1.0, 4), section(t=0.02, sigma_y=2e8, H=1e9)),
+    "hourglass": lambda: SPHShell(plate(1.0, 1.0, 8, 8), section(t=0.01),
+                                  stress_points="cell_centre", hourglass=0.05),
+    "shear_stab": lambda: SPHShell(plate(1.0, 1.0, 8, 8), section(t=0.002),
+                                   shear_stabilization=0.1),
+}
+
+
+@pytest.mark.parametrize("name", list(SHELLS))
+def test_kernel_strains_and_forces_match_scipy(name):
+    sh = SHELLS[name]()
+    x, d = _deformed(sh, amp=0.002)
+    for a, b in zip(sh.strains(x, d), np.split(reference_strains(sh, x, d), [3, 6], axis=1)):
+        _close(a, b)
+    f, m, st, dis = sh.internal_forces(x, d, sh.section_state)
+    fr, mr, str_, disr = reference_internal_forces(sh, x, d, sh.section_state)
+    _close(f, fr)
+    _close(m, mr)
+    if name == "plastic":
+        assert np.count_nonzero(st["alpha"]) > 0          # the case does yield
+        _close(st["eps_p"], str_["eps_p"])
+        _close(dis, disr)
+
+
+@pytest.mark.parametrize("case", ["damped_supported_forces", "free_pressure", "plastic_pressure"])
+def test_kernel_step_matches_scipy(case):
+    if case == "damped_supported_forces":
+        sh = ss_plate(8, damping=50.0)
+    elif case == "free_pressure":
+        sh = SPHShell(cube_sphere(1.0, 4), section(t=0.02))
+    else:
+        sh = SPHShell(cube_sphere(1.0, 4), section(t=0.02, sigma_y=2e8, H=1e9))
+    rng = np.random.default_rng(4)
+    sh.v[:] = 10.0 * rng.standard_normal(sh.v.shape)
+    sh.omega[:] = 10.0 * rng.standard_normal(sh.v.shape)
+    sh.apply_supports()
+    forces = pressure = None
+    if case == "damped_supported_forces":
+        forces = 1e4 * rng.standard_normal((sh.n, 3))
+    else:
+        pressure = 1e7 * (1.0 + rng.random(sh.n))
+    h = sh.safety * sh.stable_dt
+    for _ in range(3):                         # start from a state with forces and velocities
+        sh.step(sh.t, h, pressure=pressure, forces=forces)
+    ref = copy.deepcopy(sh)
+    W0 = dict(sh._W)
+    sh.step(sh.t, h, pressure=pressure, forces=forces)
+    ref.f_ext = ref._external(pressure, forces)       # step() sets the held load first
+    x, v, d, w, q, (wi, we, wd) = reference_step(ref, h, pressure, forces)
+    for a, b in ((sh.x, x), (sh.v, v), (sh.d, d), (sh.omega, w), (sh.q, q)):
+        _close(a, b)
+    _close(sh._W["internal"] - W0["internal"], wi, 1e-11)
+    _close(sh._W["external"] - W0["external"], we, 1e-11)
+    if sh.damping:
+        _close(sh._W["damping"] - W0["damping"], wd, 1e-11)
