@@ -272,3 +272,99 @@ def correct(h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv
         we += pe
         wd += pd
     return wi, we, wd
+
+
+# ---------------------------------------------------------------------- J2 section (material.py)
+@njit(cache=True)
+def _hardening(alpha, sy0, H, ta, ts, slopes):
+    """(σ_y(ᾱ), dσ_y/dᾱ) Pa: linear sy0 + H ᾱ, or the table (ta, ts) with right-hand slopes
+    if ta is not empty (ShellSection's Material._hardening)."""
+    if ta.shape[0] == 0:
+        return sy0 + H * alpha, H
+    k = np.searchsorted(ta, alpha, side="right") - 1
+    k = min(max(k, 0), slopes.shape[0] - 1)
+    return np.interp(alpha, ta, ts), slopes[k]
+
+
+@njit(cache=True, error_model="numpy")
+def _j2_point(s, E, z, wl, eps_p0, alpha0, mat, ta, ts, slopes, R, eps_p, alpha, dissip):
+    """Layers of stress point s of ``j2_resultants``; returns 1 if a return map did not
+    converge (material.ShellSection._return_map, the same arithmetic per point)."""
+    Em, nu, G, sy_init, H, rtol, max_iter, sqrt23 = mat
+    cc = Em / (1.0 - nu ** 2)
+    c1, c2 = Em / (3.0 * (1.0 - nu)), 2.0 * G
+    cmin = min(c1, c2)
+    n0 = n1 = n2 = m0 = m1 = m2 = dw = 0.0
+    failed = 0
+    for l in range(z.shape[0]):
+        e0 = (E[s, 0] + z[l] * E[s, 3]) - eps_p0[s, l, 0]
+        e1 = (E[s, 1] + z[l] * E[s, 4]) - eps_p0[s, l, 1]
+        e2 = (E[s, 2] + z[l] * E[s, 5]) - eps_p0[s, l, 2]
+        t0, t1, t2 = cc * (e0 + nu * e1), cc * (nu * e0 + e1), G * e2
+        p0, p1, p2, al = eps_p0[s, l, 0], eps_p0[s, l, 1], eps_p0[s, l, 2], alpha0[s, l]
+        a1 = (t0 + t1) ** 2 / 6.0
+        a2 = 0.5 * (t1 - t0) ** 2 + 2.0 * t2 ** 2
+        ftr2 = a1 + a2
+        sy_n = _hardening(al, sy_init, H, ta, ts, slopes)[0]
+        s0, s1, s2, dW = t0, t1, t2, 0.0
+        if 0.5 * ftr2 - sy_n ** 2 / 3.0 > rtol * sy_n ** 2 / 3.0:
+            hi = (math.sqrt(ftr2) / (sqrt23 * sy_n) - 1.0) / cmin
+            lo = g = dg = 0.0
+            conv = False
+            for _ in range(max_iter):
+                d1, d2 = 1.0 + c1 * g, 1.0 + c2 * g
+                q1, q2 = a1 / (d1 * d1), a2 / (d2 * d2)
+                fb = math.sqrt(q1 + q2)
+                dfb = -(c1 * q1 / d1 + c2 * q2 / d2) / fb
+                sy, h = _hardening(al + sqrt23 * g * fb, sy_init, H, ta, ts, slopes)
+                phi = sqrt23 * sy / fb - 1.0
+                done = abs(phi) <= rtol
+                if phi < 0:
+                    lo = g
+                else:
+                    hi = g
+                dphi = sqrt23 * (h * sqrt23 * (fb + g * dfb) - sy * dfb / fb) / fb
+                g_new = g - phi / dphi              # IEEE division (error_model numpy)
+                if not math.isfinite(g_new) or g_new <= lo or g_new >= hi:
+                    g_new = 0.5 * (lo + hi)
+                if done or (hi - lo) <= 4e-16 * hi:
+                    dg, conv = g, True
+                    break
+                g = g_new
+            if not conv:
+                failed = 1
+            d1, d2 = 1.0 + c1 * dg, 1.0 + c2 * dg
+            ssum, sdif = (t0 + t1) / d1, (t1 - t0) / d2
+            s0, s1, s2 = 0.5 * (ssum - sdif), 0.5 * (ssum + sdif), t2 / d2
+            f2 = a1 / d1 ** 2 + a2 / d2 ** 2
+            p0 += dg * ((2.0 * s0 - s1) / 3.0)
+            p1 += dg * ((2.0 * s1 - s0) / 3.0)
+            p2 += dg * (2.0 * s2)
+            al = al + sqrt23 * dg * math.sqrt(f2)
+            dW = dg * f2
+        eps_p[s, l, 0], eps_p[s, l, 1], eps_p[s, l, 2], alpha[s, l] = p0, p1, p2, al
+        wz = wl[l] * z[l]
+        n0, n1, n2 = n0 + wl[l] * s0, n1 + wl[l] * s1, n2 + wl[l] * s2
+        m0, m1, m2 = m0 + wz * s0, m1 + wz * s1, m2 + wz * s2
+        dw += dW * wl[l]
+    R[s, 0], R[s, 1], R[s, 2], R[s, 3], R[s, 4], R[s, 5] = n0, n1, n2, m0, m1, m2
+    dissip[s] = dw
+    return failed
+
+
+@njit(**_PAR)
+def j2_resultants(E, z, wl, eps_p0, alpha0, mat, ta, ts, slopes, S, R, eps_p, alpha, dissip):
+    """Through-thickness J2 plane-stress section: strains E (ns, 8) -> resultants R (ns, 8)
+    [N (N/m), M (N), Q = S γ (N/m)], new history eps_p (ns, L, 3), alpha (ns, L), plastic work
+    dissip (ns,) J/m², from the history eps_p0, alpha0 at layer heights z (L,) m with weights wl
+    (L,) m.  mat = (E, nu, G, sigma_y, H, rtol, max_iter, sqrt(2/3)) (Pa, -, Pa, Pa, Pa, ...);
+    hardening table ta, ts (empty: linear) with right-hand slopes.  Returns the number of
+    stress points whose return map did not converge."""
+    failed = 0
+    for s in prange(E.shape[0]):
+        si = np.int64(s)
+        failed += _j2_point(si, E, z, wl, eps_p0, alpha0, mat, ta, ts, slopes, R, eps_p, alpha,
+                            dissip)
+        R[si, 6] = S[0, 0] * E[si, 6] + S[0, 1] * E[si, 7]
+        R[si, 7] = S[1, 0] * E[si, 6] + S[1, 1] * E[si, 7]
+    return failed

@@ -19,7 +19,7 @@ from . import kernels
 from .discretization import (LAYOUTS, node_areas, node_normals, node_scatter,
                              triangle_area_vectors)
 from .discretization import stress_points as make_stress_points
-from .material import ShellSection
+from .material import Material, ShellSection
 from .mls import mls_operators, tangent_frames
 from .rotation import quaternion_matrices
 from .supports import build_projectors
@@ -40,6 +40,20 @@ def _csr32(A):
     A.sort_indices()
     return (A.indptr.astype(np.int32), A.indices.astype(np.int32),
             np.ascontiguousarray(A.data, dtype=float))
+
+
+def _j2_arguments(section):
+    """Arguments of kernels.j2_resultants for a ShellSection of an elastoplastic Material:
+    (z, w, mat, ta, ts, slopes, S) (see there)."""
+    from .material import _MAX_ITER, _RTOL_NEWTON, _SQRT23
+    m = section.material
+    ta = ts = slopes = np.zeros(0)
+    if m.hardening_table is not None:
+        ta, ts = (np.ascontiguousarray(a, dtype=float) for a in m._table())
+        slopes = np.append(np.diff(ts) / np.diff(ta), 0.0) if len(ta) > 1 else np.zeros(1)
+    mat = (float(m.E), float(m.nu), float(m.G), float(m.sigma_y), float(m.H), _RTOL_NEWTON,
+           int(_MAX_ITER), _SQRT23)
+    return (_c(section.z), _c(section.w), mat, ta, ts, slopes, _c(section.elastic_moduli()[2]))
 
 
 def _c(a):
@@ -134,6 +148,11 @@ class SPHShell:
         if (type(section).resultants is ShellSection.resultants
                 and getattr(section, "material", None) is not None and section.material.is_elastic):
             self._elastic = tuple(np.asarray(a, dtype=float) for a in section.elastic_moduli())
+        # elastoplastic fast path: ShellSection's own J2 resultants as a kernel
+        self._j2 = None
+        if (self._elastic is None and type(section).resultants is ShellSection.resultants
+                and isinstance(getattr(section, "material", None), Material)):
+            self._j2 = _j2_arguments(section)
         A, Dm, S = self._elastic or (np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((2, 2)))
         self._moduli = (np.array([A, Dm]), _c(S))
         self._ref = np.zeros((ns, 8))                      # raw strains at X, D (exact zero there)
@@ -245,6 +264,9 @@ class SPHShell:
             if not self._stress_points(x, d, none, none, F, Fs):
                 self.section.resultants(*self.strains(x, d), state)   # raises the section's error
             new_state, dissip = state, np.zeros(self.n_stress)
+        elif self._j2 is not None:
+            R, new_state, dissip = self._j2_resultants(x, d, state)
+            self._stress_points(x, d, none, R, F, Fs)
         else:
             Nr, Mr, Qr, new_state, dissip = self.section.resultants(*self.strains(x, d), state)
             self._stress_points(x, d, none, np.hstack([Nr, Mr, Qr]), F, Fs)
@@ -255,6 +277,24 @@ class SPHShell:
         f, m = np.empty((self.n, 3)), np.empty((self.n, 3))
         kernels.particle_forces(o["g12t"], o["nt"], F, Fs, d, fh, gh, f, m)
         return f, m, new_state, dissip
+
+    def _j2_resultants(self, x, d, state):
+        """(R (ns, 8) resultants, new state, dissipation (ns,) J/m²) of the J2 section at x, d:
+        kernels.j2_resultants, the arithmetic of ShellSection.resultants (which raises its
+        errors for bad strains or states)."""
+        ns, L = self.n_stress, self.section.n_layers
+        E = np.empty((ns, 8))
+        ok = self._stress_points(x, d, E, np.empty((0, 8)), np.empty((0, 6)), np.empty((0, 3)))
+        eps_p0, alpha0 = (state.get(k) if isinstance(state, dict) else None for k in ("eps_p", "alpha"))
+        if not ok or np.shape(eps_p0) != (ns, L, 3) or np.shape(alpha0) != (ns, L):
+            self.section.resultants(E[:, :3], E[:, 3:6], E[:, 6:], state)      # raises
+        z, w, mat, ta, ts, slopes, S = self._j2
+        R, eps_p, alpha, dissip = np.empty((ns, 8)), np.empty((ns, L, 3)), np.empty((ns, L)), np.empty(ns)
+        failed = kernels.j2_resultants(E, z, w, _c(eps_p0), _c(alpha0), mat, ta, ts, slopes, S,
+                                       R, eps_p, alpha, dissip)
+        if failed:
+            raise RuntimeError(f"plane-stress return mapping did not converge for {failed} stress points")
+        return R, {"eps_p": eps_p, "alpha": alpha}, dissip
 
     # ------------------------------------------------------------------ linearised operator
     def linear_forces(self, du, dphi):

@@ -37,7 +37,7 @@ def timing():
     """Cost per particle-step, elastic and elastoplastic (numba kernels, numba's default
     threads; the first row's build includes loading the compiled kernels from the cache)."""
     print("== cost per step (steel plate, t = 10 mm, no loads; two_per_cell, support 2; "
-          "plastic: sigma_y 250 MPa, H 1 GPa, 5 layers, yielding) ==")
+          "plastic: sigma_y 250 MPa, H 1 GPa, 5 layers, stretched at 30 1/s, yielding) ==")
     print(f"{'particles':>9} {'stress pts':>10} {'nnz(N)':>9} {'build s':>8} {'ms/step':>8} "
           f"{'us/particle-step':>17} {'Mparticle-steps/s':>18} {'plastic ms/step':>16} "
           f"{'plastic Mp-s/s':>15} {'yielded':>8}")
@@ -51,8 +51,8 @@ def timing():
         n_steps = max(20, int(1e6 / sh.n))
         el = _best_time(sh, n_steps)
         sp = SPHShell(m, section(t=0.01, sigma_y=250e6, H=1e9))
-        sp.v[:, 2] = 20.0 * np.sin(np.pi * (sp.X[:, 0] + 0.5))
-        sp.step(0.0, 20 * sp.safety * sp.stable_dt)     # into the plastic range
+        sp.v[:, 0] = 30.0 * sp.X[:, 0]                   # stretching at 30 1/s: yields
+        sp.step(0.0, 1e-4)                               # into the plastic range (3e-3 strain)
         n_pl = max(10, n_steps // 4)
         ep = _best_time(sp, n_pl)
         yielded = np.mean(sp.section_state["alpha"].max(axis=1) > 0)

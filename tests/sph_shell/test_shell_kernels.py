@@ -109,6 +109,8 @@ def _deformed(sh, seed=0, amp=0.05):
 SHELLS = {
     "sphere": lambda: SPHShell(cube_sphere(1.0, 4), section(t=0.02)),
     "plastic": lambda: SPHShell(cube_sphere(1.0, 4), section(t=0.02, sigma_y=2e8, H=1e9)),
+    "plastic_table": lambda: SPHShell(cube_sphere(1.0, 4), section(
+        t=0.02, hardening_table=((0.0, 2e8), (1e-3, 2.5e8), (1e-2, 3e8)), n_layers=3, rule="lobatto")),
     "hourglass": lambda: SPHShell(plate(1.0, 1.0, 8, 8), section(t=0.01),
                                   stress_points="cell_centre", hourglass=0.05),
     "shear_stab": lambda: SPHShell(plate(1.0, 1.0, 8, 8), section(t=0.002),
@@ -126,9 +128,10 @@ def test_kernel_strains_and_forces_match_scipy(name):
     fr, mr, str_, disr = reference_internal_forces(sh, x, d, sh.section_state)
     _close(f, fr)
     _close(m, mr)
-    if name == "plastic":
+    if name.startswith("plastic"):
         assert np.count_nonzero(st["alpha"]) > 0          # the case does yield
-        _close(st["eps_p"], str_["eps_p"])
+        for key in ("eps_p", "alpha"):
+            _close(st[key], str_[key])
         _close(dis, disr)
 
 
