@@ -190,34 +190,31 @@ def constrain(v, w, d, slot, Pv, Pw):
 
 
 @njit(cache=True)
-def _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d, a, alpha):
-    """a[i] = (f_ext - f_int)/mass m/s², alpha[i] = (m_ext - m_int)/inertia ⟂ d[i] rad/s²."""
-    for k in range(3):
-        a[i, k] = (f_ext[i, k] - f_int[i, k]) / mass[i]
-        alpha[i, k] = (m_ext[i, k] - m_int[i, k]) / inertia[i]
-    ad = alpha[i, 0] * d[i, 0] + alpha[i, 1] * d[i, 1] + alpha[i, 2] * d[i, 2]
-    for k in range(3):
-        alpha[i, k] -= ad * d[i, k]
+def _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d):
+    """(a, alpha) of particle i, 3-tuples: a = (f_ext - f_int)/mass m/s², alpha = (m_ext -
+    m_int)/inertia rad/s² with its drilling part (along d[i]) removed."""
+    m, J = mass[i], inertia[i]
+    a0, a1, a2 = ((f_ext[i, 0] - f_int[i, 0]) / m, (f_ext[i, 1] - f_int[i, 1]) / m,
+                  (f_ext[i, 2] - f_int[i, 2]) / m)
+    b0, b1, b2 = ((m_ext[i, 0] - m_int[i, 0]) / J, (m_ext[i, 1] - m_int[i, 1]) / J,
+                  (m_ext[i, 2] - m_int[i, 2]) / J)
+    bd = b0 * d[i, 0] + b1 * d[i, 1] + b2 * d[i, 2]
+    return (a0, a1, a2), (b0 - bd * d[i, 0], b1 - bd * d[i, 1], b2 - bd * d[i, 2])
 
 
 @njit(cache=True)
-def accelerations(f_ext, f_int, m_ext, m_int, mass, inertia, d, a, alpha):
-    """Accelerations a (n, 3) m/s², alpha (n, 3) rad/s² (into a, alpha; see _accelerations_i)."""
-    for i in range(a.shape[0]):
-        _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d, a, alpha)
-
-
-@njit(cache=True)
-def _predict_i(i, h, c, v, omega, a, alpha, x, q, d, D, slot, Pv, Pw, vh, wh, x1, q1, d1):
+def _predict_i(i, h, c, v, omega, f_ext, f_int, m_ext, m_int, mass, inertia, x, q, d, D, slot,
+               Pv, Pw, vh, wh, x1, q1, d1):
     """Particle i of ``predict``."""
     hh = 0.5 * h
+    a, alpha = _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d)
     for k in range(3):
         if c > 0.0:
-            vh[i, k] = v[i, k] * (1.0 - c * hh) + hh * a[i, k]
-            wh[i, k] = omega[i, k] * (1.0 - c * hh) + hh * alpha[i, k]
+            vh[i, k] = v[i, k] * (1.0 - c * hh) + hh * a[k]
+            wh[i, k] = omega[i, k] * (1.0 - c * hh) + hh * alpha[k]
         else:
-            vh[i, k] = hh * a[i, k] + v[i, k]
-            wh[i, k] = hh * alpha[i, k] + omega[i, k]
+            vh[i, k] = hh * a[k] + v[i, k]
+            wh[i, k] = hh * alpha[k] + omega[i, k]
     _constrain_i(i, vh, wh, d, slot, Pv, Pw)
     for k in range(3):
         x1[i, k] = x[i, k] + h * vh[i, k]
@@ -227,25 +224,26 @@ def _predict_i(i, h, c, v, omega, a, alpha, x, q, d, D, slot, Pv, Pw, vh, wh, x1
 
 
 @njit(**_PAR)
-def predict(h, c, v, omega, a, alpha, x, q, d, D, slot, Pv, Pw, vh, wh, x1, q1, d1):
-    """First half of a central-difference step of length h s with damping c 1/s: half-step
-    velocities vh, wh (constrained on the current d), positions x1, quaternions q1, directors
-    d1 = q1 D."""
+def predict(h, c, v, omega, f_ext, f_int, m_ext, m_int, mass, inertia, x, q, d, D, slot, Pv, Pw,
+            vh, wh, x1, q1, d1):
+    """First half of a central-difference step of length h s with damping c 1/s: accelerations
+    from the forces (N, N·m) at the current state, half-step velocities vh, wh (constrained on
+    the current d), positions x1, quaternions q1, directors d1 = q1 D."""
     for i in prange(v.shape[0]):
-        _predict_i(np.int64(i), h, c, v, omega, a, alpha, x, q, d, D, slot, Pv, Pw, vh, wh, x1,
-                   q1, d1)
+        _predict_i(np.int64(i), h, c, v, omega, f_ext, f_int, m_ext, m_int, mass, inertia, x, q,
+                   d, D, slot, Pv, Pw, vh, wh, x1, q1, d1)
 
 
 @njit(cache=True)
 def _correct_i(i, h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv, Pw,
-               f_ext0, f_int0, m_int0, a, alpha, v, w):
+               f_ext0, f_int0, m_int0, v, w):
     """Particle i of ``correct``; returns its (internal, external, damping) work terms."""
     hh = 0.5 * h
-    _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d, a, alpha)
+    a, alpha = _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d)
     pi = pe = pd = 0.0
     for k in range(3):
-        v[i, k] = hh * a[i, k] + vh[i, k]
-        w[i, k] = hh * alpha[i, k] + wh[i, k]
+        v[i, k] = hh * a[k] + vh[i, k]
+        w[i, k] = hh * alpha[k] + wh[i, k]
         if c > 0.0:
             v[i, k] /= 1.0 + c * hh
             w[i, k] /= 1.0 + c * hh
@@ -259,15 +257,15 @@ def _correct_i(i, h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, sl
 
 @njit(**_PAR)
 def correct(h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv, Pw,
-            f_ext0, f_int0, m_int0, a, alpha, v, w):
-    """Second half of the step: accelerations a, alpha from the new forces, velocities v, w
+            f_ext0, f_int0, m_int0, v, w):
+    """Second half of the step: accelerations from the new forces, velocities v, w
     (damped, constrained on the new d).  Returns the work increments (J) of the step:
     internal and external (trapezoidal in the old f_ext0, f_int0, m_int0 and new forces,
     m_ext held) and the damping sum Σ (m vh² + J wh²) (times c h by the caller)."""
     wi = we = wd = 0.0
     for i in prange(v.shape[0]):
         pi, pe, pd = _correct_i(np.int64(i), h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass,
-                                inertia, d, slot, Pv, Pw, f_ext0, f_int0, m_int0, a, alpha, v, w)
+                                inertia, d, slot, Pv, Pw, f_ext0, f_int0, m_int0, v, w)
         wi += pi
         we += pe
         wd += pd
@@ -277,13 +275,16 @@ def correct(h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv
 # ---------------------------------------------------------------------- J2 section (material.py)
 @njit(cache=True)
 def _hardening(alpha, sy0, H, ta, ts, slopes):
-    """(σ_y(ᾱ), dσ_y/dᾱ) Pa: linear sy0 + H ᾱ, or the table (ta, ts) with right-hand slopes
-    if ta is not empty (ShellSection's Material._hardening)."""
+    """(σ_y(ᾱ), dσ_y/dᾱ) Pa: linear sy0 + H ᾱ, or if ta is not empty the table (ta, ts) with
+    its right-hand slopes (Material._hardening: np.interp's formula, ᾱ >= ta[0] = 0)."""
     if ta.shape[0] == 0:
         return sy0 + H * alpha, H
-    k = np.searchsorted(ta, alpha, side="right") - 1
-    k = min(max(k, 0), slopes.shape[0] - 1)
-    return np.interp(alpha, ta, ts), slopes[k]
+    k = 0
+    while k + 1 < ta.shape[0] and ta[k + 1] <= alpha:
+        k += 1
+    if k == ta.shape[0] - 1:
+        return ts[k], slopes[k]
+    return slopes[k] * (alpha - ta[k]) + ts[k], slopes[k]
 
 
 @njit(cache=True, error_model="numpy")

@@ -386,7 +386,6 @@ class SPHShell:
         self.d = self.D.copy()
         self.omega = np.zeros((n, 3))
         self.q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-        self._acc = (np.zeros((n, 3)), np.zeros((n, 3)))
         self.section_state = self.section.new_state(self.n_stress)
         self.f_int = np.zeros((n, 3))
         self.m_int = np.zeros((n, 3))
@@ -433,7 +432,6 @@ class SPHShell:
             setattr(self, key, val)
         self.section_state = copy.deepcopy(state["section_state"])
         self._W = dict(state["W"])
-        self._acc = self._accelerations(self.f_ext, self.f_int, self.m_int)
 
     # ------------------------------------------------------------------ loads and supports
     def pressure_forces(self, pressure, x=None):
@@ -492,36 +490,27 @@ class SPHShell:
         self.m_ext = np.zeros((self.n, 3)) if moments is None else _c(moments)
         for key in ("x", "v", "d", "omega", "q", "f_int", "m_int"):     # the kernels' layout
             setattr(self, key, _c(getattr(self, key)))
-        self._acc = self._accelerations(self.f_ext, self.f_int, self.m_int)
         # without pressure the external force is the same array in every sub-step
         fixed = self.f_ext if pressure is None else None
         for _ in range(nsub):
             self._substep(h, pressure, forces, fixed)
         self.t = t + dt
 
-    def _accelerations(self, f_ext, f_int, m_int):
-        a, alpha = np.empty((self.n, 3)), np.empty((self.n, 3))
-        kernels.accelerations(_c(f_ext), _c(f_int), _c(self.m_ext), _c(m_int), self.mass,
-                              self.inertia, _c(self.d), a, alpha)
-        return a, alpha
-
     def _substep(self, h, pressure, forces, fixed=None):
         """One central-difference step of length h s (kernels.predict, internal forces,
         kernels.correct, work increments)."""
         c, n = self.damping, self.n
-        a, alpha = self._acc
         sup = (self._bc_slot, self._Pv, self._Pw)
         vh, wh, x, d = (np.empty((n, 3)) for _ in range(4))
         q = np.empty((n, 4))
-        kernels.predict(h, c, self.v, self.omega, a, alpha, self.x, self.q, self.d, self.D, *sup,
-                        vh, wh, x, q, d)
+        kernels.predict(h, c, self.v, self.omega, self.f_ext, self.f_int, self.m_ext, self.m_int,
+                        self.mass, self.inertia, self.x, self.q, self.d, self.D, *sup, vh, wh, x, q, d)
         self.x, self.q, self.d = x, q, d
         f_int, m_int, state, dissip = self.internal_forces(x, d, self.section_state)
         f_ext = self._external(pressure, forces) if fixed is None else fixed
-        a, alpha, v, w = (np.empty((n, 3)) for _ in range(4))
+        v, w = np.empty((n, 3)), np.empty((n, 3))
         wi, we, wd = kernels.correct(h, c, vh, wh, f_ext, f_int, self.m_ext, m_int, self.mass,
-                                     self.inertia, d, *sup, self.f_ext, self.f_int, self.m_int,
-                                     a, alpha, v, w)
+                                     self.inertia, d, *sup, self.f_ext, self.f_int, self.m_int, v, w)
         W = self._W
         W["internal"] += wi
         W["external"] += we
@@ -532,4 +521,3 @@ class SPHShell:
         self.v, self.omega = v, w
         self.f_int, self.m_int, self.f_ext = f_int, m_int, f_ext
         self.section_state = state
-        self._acc = (a, alpha)
