@@ -2,7 +2,9 @@
 
 Prints, for the shipped case paper_5_1_longitudinal (1,986 particles, 1,984 panels, 2 ms at 1 µs):
   * wall time of the co-simulation through the FMUs and its breakdown (setup incl. BEM assembly,
-    fluid steps, structure steps, mapping, FMI exchange, output) and the peak memory (max RSS);
+    fluid steps, structure steps, mapping, FMI exchange, output) and the peak memory (max RSS),
+    cold (BEM operator assembled: fluid parameter operator_cache = 0) and warm (the operator of
+    this mesh reused from the cache, as on every run after the first);
   * the same loop with the unit classes called in-process (no FMI), and the ratio;
   * the mesh study at the paper's resolution: element size 0.03 (972 particles) vs 0.024 (1,986):
     change of the rigid displacement and of the head/mid-length probe histories.
@@ -12,6 +14,7 @@ Prints, for the shipped case paper_5_1_longitudinal (1,986 particles, 1,984 pane
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import tempfile
 import time
@@ -23,9 +26,12 @@ from orchestrator.results import open_results
 from orchestrator.run import run_case
 
 
-def fmi_run(end, cache, out, h=None):
+def fmi_run(end, cache, out, h=None, operator_cache=1, dt=None):
     case = load_case("paper_5_1_longitudinal", output_dir=out)
     case.end, case.plots = end, False
+    if dt is not None:
+        case.dt = dt
+    case.fluid.parameters["operator_cache"] = operator_cache
     if h is not None:
         case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
                                "element_size": h}
@@ -93,22 +99,30 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--end", type=float, default=2e-3)
     ap.add_argument("--no-mesh-study", action="store_true")
+    ap.add_argument("--dt-study", type=float, nargs="*", default=[],
+                    help="also run these communication steps (s) and compare with 1 us")
     args = ap.parse_args()
     cache = tempfile.mkdtemp(prefix="bench_cyl_")
     out = tempfile.mkdtemp(prefix="bench_cyl_out_")
-    fmi_run(1e-5, cache, out + "/warm")      # build the FMUs once (not timed)
-    s = fmi_run(args.end, cache, out + "/fmi")
-    tmr = s["timers"]
-    n = s["steps"]
-    print(f"FMI co-simulation, {n} steps of 1 us: wall {s['wall']:.1f} s (of which build/check "
-          f"{s['build_time']:.1f} s)")
-    for k in ("setup", "fluid", "structure", "mapping", "exchange", "output"):
-        print(f"  {k:10s} {tmr[k]:8.2f} s  ({tmr[k] / s['wall'] * 100:5.1f} %)"
-              + ("" if k == "setup" else f"  {tmr[k] / n * 1e3:.3f} ms/step"))
+    os.environ["UNDEX_CACHE"] = cache                # a private FMU, unpack and BEM cache
+    fmi_run(1e-5, cache, out + "/first")     # build the FMUs, store the BEM operator (not timed)
+    runs = {}
+    for label, oc in (("cold", 0), ("warm", 1)):
+        s = runs[label] = fmi_run(args.end, cache, out + "/" + label, operator_cache=oc)
+        tmr = s["timers"]
+        n = s["steps"]
+        print(f"FMI co-simulation ({label}: BEM operator {'assembled' if oc == 0 else 'from the cache'}), "
+              f"{n} steps of 1 us: wall {s['wall']:.1f} s (of which build/check {s['build_time']:.1f} s)")
+        for k in ("setup", "fluid", "structure", "mapping", "exchange", "output"):
+            print(f"  {k:10s} {tmr[k]:8.2f} s  ({tmr[k] / s['wall'] * 100:5.1f} %)"
+                  + ("" if k == "setup" else f"  {tmr[k] / n * 1e3:.3f} ms/step"))
+        print(f"  FMI exchange = {tmr['exchange'] / s['wall'] * 100:.1f} % of the run")
     print(f"  peak memory (max RSS of this process): "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     print(f"  energy: {s['energy']}")
     print(f"  force balance: {s['force_balance']}")
+    s = runs["cold"]
+    tmr = s["timers"]
     ip = in_process_run(args.end)
     print(f"in-process (no FMI): wall {ip['wall']:.1f} s; BEM assembly {ip['bem_assembly']:.1f} s; "
           f"fluid {ip['fluid_steps']:.1f} s, structure {ip['structure_steps']:.1f} s "
@@ -118,12 +132,17 @@ def main():
     loop_ip = ip["fluid_steps"] + ip["structure_steps"] + ip["mapping"]
     print(f"ratio FMI / in-process: whole run {s['wall'] / ip['wall']:.2f}, time loop "
           f"{loop_fmi / loop_ip:.2f}; FMI exchange = {tmr['exchange'] / s['wall'] * 100:.1f} % of the run")
+    studies = [(f"dt = {dt:.3g} vs 1e-06 s", dict(dt=dt)) for dt in args.dt_study]
     if not args.no_mesh_study:
-        c = fmi_run(args.end, cache, out + "/coarse", h=0.03)
+        studies.append(("mesh study h = 0.03 vs 0.024", dict(h=0.03)))
+    for i, (what, kw) in enumerate(studies):
+        c = fmi_run(args.end, cache, out + f"/study{i}", **kw)
         a, b = s["series"], c["series"]
+        if "dt" in kw:
+            print(f"{what}: wall {c['wall']:.1f} s, FMI exchange {c['timers']['exchange']:.2f} s")
         for k in ("rigid", "head_ux", "mid_radial"):
             yb = np.interp(a["t"], b["t"], b[k])
-            print(f"mesh study h = 0.03 vs 0.024: {k}: max history change "
+            print(f"{what}: {k}: max history change "
                   f"{np.abs(a[k] - yb).max() / np.abs(a[k]).max() * 100:.1f} % of peak; final "
                   f"{b[k][-1]:.4e} vs {a[k][-1]:.4e}")
 
