@@ -1,16 +1,21 @@
-"""Parallel numba kernels of the shell's time loop (stress-point forces, particle updates).
+"""Parallel numba kernels of the shell's time loop: stress-point strains and forces, the J2
+section, the transposed scatter to the particles and the particle updates.
 
 Sparse operators are CSR triples ``(indptr, indices, data)`` with int32 indices sorted per row;
 every product runs in parallel over its output rows (no atomics) and sums a row in index order,
 as scipy's CSR product does.  Conjugate forces of a stress point s are stored as F (2 ns, 6):
 row s = (F1, Fd1) conjugate to (gx1, dd1), row ns + s = (F2, Fd2) conjugate to (gx2, dd2), and
 Fs (ns, 3) conjugate to the interpolated director ds.  Strains E (ns, 8): membrane [e11, e22,
-2e12], bending [k11, k22, 2k12] (1/m), transverse shear [2e13, 2e23].  Compiled on first use and
-cached next to this file (``__pycache__``); threads: numba's default (one per core).
+2e12], bending [k11, k22, 2k12] (1/m), transverse shear [2e13, 2e23].  No array views are
+taken inside the parallel loops (their reference counts, shared by the threads, would cost more
+than the work).  Compiled on first use and cached next to this file (``__pycache__``, else
+numba's user cache); threads: numba's default, one per core (NUMBA_NUM_THREADS to change).
 """
+import contextlib
 import math
 
 import numpy as np
+import numba
 from numba import njit, prange
 
 _PAR = dict(cache=True, parallel=True, fastmath=False)
@@ -18,6 +23,24 @@ _PAR = dict(cache=True, parallel=True, fastmath=False)
 # type: the parallel loops' indices are uint64, the serial ones int64); the per-point helpers
 # are called with int64 indices (np.int64(i)) for the same reason
 _CSR = "Tuple((int32[::1], int32[::1], float64[::1]))"
+
+#: below this many particles ``SPHShell.step`` runs the kernels on one thread: a sub-step is
+#: then too short for the fork-join of the threads to pay reliably (measured: on a machine
+#: busy with other processes two threads are up to 7x slower than one at 529 particles)
+PARALLEL_MIN_PARTICLES = 1000
+
+
+@contextlib.contextmanager
+def threads_for(n_particles):
+    """Run the kernels inside on numba's default threads, or on one below
+    PARALLEL_MIN_PARTICLES (restored on exit)."""
+    before = numba.get_num_threads()
+    if n_particles < PARALLEL_MIN_PARTICLES:
+        numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
 
 
 # ---------------------------------------------------------------------- per-point helpers

@@ -492,8 +492,9 @@ class SPHShell:
             setattr(self, key, _c(getattr(self, key)))
         # without pressure the external force is the same array in every sub-step
         fixed = self.f_ext if pressure is None else None
-        for _ in range(nsub):
-            self._substep(h, pressure, forces, fixed)
+        with kernels.threads_for(self.n):
+            for _ in range(nsub):
+                self._substep(h, pressure, forces, fixed)
         self.t = t + dt
 
     def _substep(self, h, pressure, forces, fixed=None):
