@@ -255,11 +255,13 @@ def operator_key(mesh, **quad) -> str:
     return h.hexdigest()[:32]
 
 
-def cached_added_mass_operator(mesh, folder, *, max_bytes=1 << 30, keep=4, **quad):
+def cached_added_mass_operator(mesh, folder, *, max_bytes=1 << 30, keep=4, max_total=2 << 30,
+                               **quad):
     """``added_mass_operator(mesh, **quad)`` through an on-disk cache: ``folder``/<key>.npz
     (uncompressed; 16 N^2 bytes, 63 MB at N = 1,984). Results larger than ``max_bytes`` are not
-    stored; the ``keep`` most recently used files are kept. A missing, unreadable or mismatched
-    file is recomputed; an unwritable folder only costs the recomputation next time."""
+    stored; of the others the most recently used are kept, at most ``keep`` files and
+    ``max_total`` bytes (the newest always). A missing, unreadable or mismatched file is
+    recomputed; an unwritable folder only costs the recomputation next time."""
     path = Path(folder) / f"bem-{operator_key(mesh, **quad)}.npz"
     n = mesh.n_cells
     try:
@@ -278,9 +280,12 @@ def cached_added_mass_operator(mesh, folder, *, max_bytes=1 << 30, keep=4, **qua
             with open(tmp, "wb") as fh:
                 np.savez(fh, **{k: getattr(res, k) for k in _ARRAYS})
             os.replace(tmp, path)
-            old = sorted(path.parent.glob("bem-*.npz"), key=lambda q: q.stat().st_mtime, reverse=True)
-            for q in old[keep:]:
-                q.unlink(missing_ok=True)
+            files = sorted(path.parent.glob("bem-*.npz"), key=lambda q: q.stat().st_mtime, reverse=True)
+            total = 0
+            for i, q in enumerate(files):
+                total += q.stat().st_size
+                if i > 0 and (i >= keep or total > max_total):
+                    q.unlink(missing_ok=True)
         except OSError:
             pass
     return res

@@ -117,6 +117,10 @@ def test_operator_cache_reuses_only_the_same_mesh(tmp_path):
     other = sphere(1.1, 96)                       # same topology, other points: a new entry
     assert not np.array_equal(cached_added_mass_operator(other, tmp_path).S, ref.S)
     assert len(list(tmp_path.glob("bem-*.npz"))) == 2
+    size = files[0].stat().st_size                # a size cap keeps only the newest that fit
+    cached_added_mass_operator(sphere(1.2, 96), tmp_path, max_total=int(1.5 * size))
+    assert len(list(tmp_path.glob("bem-*.npz"))) == 1
+    cached_added_mass_operator(m, tmp_path)
     files[0].write_bytes(files[0].read_bytes()[:1000])          # truncated: recomputed and rewritten
     assert np.array_equal(cached_added_mass_operator(m, tmp_path).Phi, ref.Phi)
     with np.load(files[0]) as z:
