@@ -92,9 +92,18 @@ KEEP_UNPACKED = 8
 PRUNE_AFTER = 2 * 86400.0
 
 
-def unpack_root() -> Path:
-    """Where FMUs are unpacked: ``$UNDEX_CACHE``/unpacked (default ~/.cache/undex-cosim/fmus)."""
-    return Path(os.environ.get("UNDEX_CACHE", Path.home() / ".cache" / "undex-cosim" / "fmus")) / "unpacked"
+def default_cache() -> Path:
+    """The FMU cache folder: ``$UNDEX_CACHE``, default ~/.cache/undex-cosim/fmus."""
+    return Path(os.environ.get("UNDEX_CACHE", Path.home() / ".cache" / "undex-cosim" / "fmus"))
+
+
+def file_digest(path):
+    """SHA-256 hash object of the file's bytes (read in 1 MB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h
 
 
 def unpacked(path) -> tuple[Path, bool]:
@@ -104,12 +113,8 @@ def unpacked(path) -> tuple[Path, bool]:
     and caches written beside its code (e.g. numba's compiled kernels) survive between runs. The
     extraction is atomic (unpacked aside, then renamed). Falls back to a private temporary folder
     (not shared, removed on close) when the cache is not writable."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    root = unpack_root()
-    dest = root / h.hexdigest()[:24]
+    root = default_cache() / "unpacked"
+    dest = root / file_digest(path).hexdigest()[:24]
     try:
         if dest.is_dir():
             os.utime(dest)

@@ -1,9 +1,7 @@
 """Run a case: build or locate the two FMUs, check them, couple them, write results and plots."""
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 import signal
 import sys
 import time
@@ -18,13 +16,9 @@ import interface.contract as contract_module
 from interface.check import check_fmu
 
 from .case import Case, CaseError
-from .fmu import Unit, UnitError
+from .fmu import Unit, UnitError, default_cache, file_digest
 from .master import Master
 from .results import ResultsWriter
-
-
-def default_cache() -> Path:
-    return Path(os.environ.get("UNDEX_CACHE", Path.home() / ".cache" / "undex-cosim" / "fmus"))
 
 
 class ContractError(ValueError):
@@ -103,7 +97,7 @@ def check_units(paths: dict[str, Path], cache=None) -> None:
     for role, p in paths.items():
         key = None
         if memo is not None and Path(p).is_file():     # else check_fmu names the missing file
-            h = hashlib.sha256(Path(p).read_bytes())
+            h = file_digest(p)
             h.update(role.encode())
             for src in (contract_module.__file__, check_module.__file__):
                 h.update(Path(src).read_bytes())
