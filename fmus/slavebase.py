@@ -18,6 +18,7 @@ time to write the XML, and the module top level runs at every instantiation).
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import pickle
 import traceback
@@ -94,6 +95,7 @@ class UnitSlave(Fmi2Slave):
         self.solver = None
         self._t0 = None
         self._index_cache = {}
+        self._input_error = None
         spec = contract.ROLES[self.role]
         self.fields = {}
         n, names = self.n_items(), []
@@ -153,6 +155,30 @@ class UnitSlave(Fmi2Slave):
                 getter=(lambda v=vr: self.get_string([v])[0]),
                 setter=(lambda x, v=vr: self.set_string([v], [x])) if inp else None))
             vr += 1
+        # memory channels (contract 1.3): three Integers per time-varying field locating a float64
+        # buffer; an output reports its view into the store (which never moves), an input copies the
+        # host's buffer into the field as soon as its size is set
+        self._memory = {}            # vr -> (field name, part 0..2)
+        self._mem_views, self._mem_in = {}, {}
+        for f in names:
+            if not contract.packable(f):
+                continue
+            view = self.fields[f.name]
+            inp = f.causality == "input"
+            self._mem_views[f.name] = view
+            if inp:
+                self._mem_in[f.name] = [0, 0, 0]
+            where = ("the low 32 bits of the address of", "the high 32 bits of the address of",
+                     "the size in bytes of")
+            for part, vname in enumerate(contract.memory_names(f)):
+                self._memory[vr] = (f.name, part)
+                self._place(vr, Integer(
+                    vname, causality=_CAUSALITY[f.causality], variability=Fmi2Variability.discrete,
+                    start=0 if inp else None,
+                    description=f"{where[part]} a float64 buffer holding all of {f.name}",
+                    getter=(lambda v=vr: self.get_integer([v])[0]),
+                    setter=(lambda x, v=vr: self.set_integer([v], [x])) if inp else None))
+                vr += 1
         self._n = n
         self._place(vr, Integer(
             spec.count, causality=Fmi2Causality.output, variability=Fmi2Variability.constant,
@@ -281,16 +307,70 @@ class UnitSlave(Fmi2Slave):
                 try:
                     dest[...] = np.frombuffer(contract.unpack(text, dest.size, contract.packed_name(f)))
                 except ValueError as exc:
-                    self.log(f"{self.modelName}: {exc}", status=Fmi2Status.error)
-                    raise
+                    self._bad_input(str(exc))
         if rest:
             super().set_string([vr for vr, _ in rest], [x for _, x in rest])
+
+    def get_integer(self, vrs):
+        out = []
+        for vr in vrs:
+            hit = self._memory.get(vr)
+            if hit is None:
+                out.append(super().get_integer([vr])[0])
+                continue
+            name, part = hit
+            if name in self._mem_in:                  # an input reads back what the host set
+                out.append(self._mem_in[name][part])
+            else:
+                view = self._mem_views[name]
+                out.append(view.nbytes if part == 2 else contract.split_address(view.ctypes.data)[part])
+        return out
+
+    def set_integer(self, vrs, values):
+        rest, ready = [], []
+        for vr, x in zip(vrs, values):
+            hit = self._memory.get(vr)
+            if hit is None or hit[0] not in self._mem_in:
+                rest.append((vr, x))
+                continue
+            name, part = hit
+            self._mem_in[name][part] = int(x)
+            if part == 2:
+                ready.append(name)
+        for name in ready:           # copy the host's buffer now: it need not outlive this call
+            lo, hi, size = self._mem_in[name]
+            if size == 0:
+                continue
+            view = self._mem_views[name]
+            address = contract.join_address(lo, hi)
+            if size != view.nbytes or address == 0:
+                what = (f"expected {view.nbytes} bytes ({view.size} float64 values), got {size}"
+                        if size != view.nbytes else "the buffer address is 0 (base.lo/base.hi not set)")
+                self._bad_input(f"{contract.memory_names(contract.ROLES[self.role].field(name))[2]}: {what}")
+                continue
+            ctypes.memmove(view.ctypes.data, address, size)
+        if rest:
+            super().set_integer([vr for vr, _ in rest], [x for _, x in rest])
+
+    def _bad_input(self, msg):
+        """A malformed input value: reported at once, the field left unchanged, and the next
+        exitInitializationMode/doStep fails with it (a Python exception escaping a setter would make
+        pythonfmu return fmi2Fatal, after which no FMI call is allowed)."""
+        msg = f"{self.modelName}: {msg}"
+        self.log(msg, status=Fmi2Status.error)
+        self._input_error = self._input_error or msg
+
+    def _check_inputs(self):
+        msg, self._input_error = self._input_error, None
+        if msg:
+            raise ValueError(f"rejected input: {msg.split(': ', 1)[1]}")
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = start_time
 
     def exit_initialization_mode(self):
         try:
+            self._check_inputs()
             self.solver = self.make_solver()
             self.publish()
         except Exception as exc:  # reported through the FMI logger, status error
@@ -299,6 +379,7 @@ class UnitSlave(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         try:
+            self._check_inputs()
             self.advance(current_time, step_size)
             self.publish()
         except Exception as exc:

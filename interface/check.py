@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
 
-from .contract import ROLES, Field, packable, packed_name, variable_names
+from .contract import MEMORY_PREFIX, ROLES, Field, memory_names, packable, packed_name, variable_names
 
 _NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)(?:,(\d+))?\])?$")
 
@@ -132,6 +132,45 @@ def _check_packed(spec, n: int, var: dict, rep: Report) -> set[str]:
     return names
 
 
+def _check_memory(spec, n: int, var: dict, rep: Report) -> set[str]:
+    """Check the optional memory channels (contract 1.3); returns the names that are parts of one."""
+    names = set()
+    fields = {f.name: f for f in spec.fields}
+    for name in var:
+        if not name.startswith(MEMORY_PREFIX):
+            continue
+        names.add(name)
+        fname, _, part = name[len(MEMORY_PREFIX):].partition(".")
+        f = fields.get(fname)
+        if f is None or name not in memory_names(f):
+            rep.errors.append(f"'{name}' is not a memory channel variable of the {spec.name} role "
+                              f"(expected {MEMORY_PREFIX}<field>.base.lo, .base.hi or .size)")
+    for f in spec.fields:
+        mv = memory_names(f)
+        present = [nm for nm in mv if nm in var]
+        if not present:
+            continue
+        if not packable(f):
+            rep.errors.append(f"'{present[0]}': field '{f.name}' cannot have a memory channel "
+                              "(only time-varying per-item inputs and outputs)")
+            continue
+        if variable_names(f, n)[0] not in var:
+            rep.errors.append(f"'{present[0]}': memory channel of field '{f.name}', which the FMU "
+                              "does not have")
+            continue
+        missing = [nm for nm in mv if nm not in var]
+        if missing:
+            rep.errors.append(f"memory channel of field '{f.name}' is incomplete: no "
+                              + ", ".join(f"'{m}'" for m in missing))
+        for nm in present:
+            v = var[nm]
+            if v["type"] != "Integer" or v["causality"] != f.causality or v["variability"] != "discrete":
+                rep.errors.append(f"'{nm}' must be an Integer with causality '{f.causality}' and "
+                                  f"variability 'discrete' (found {v['type']}, '{v['causality']}', "
+                                  f"'{v['variability']}')")
+    return names
+
+
 def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
     """Check a parsed model description against ``role`` ("structure" or "fluid")."""
     if role not in ROLES:
@@ -172,7 +211,7 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
             rep.errors.append("needs at least one of the inputs "
                               + " or ".join(f"'{variable_names(spec.field(g), n)[0]}'"
                                             for g in group))
-    packed = _check_packed(spec, n, var, rep)
+    packed = _check_packed(spec, n, var, rep) | _check_memory(spec, n, var, rep)
     known = {f.name for f in spec.fields}
     for name, v in var.items():
         m = _NAME.match(name)

@@ -18,6 +18,10 @@ Conventions (both roles)
 * Packed channels (1.2, optional): a String variable ``packed.<field>`` carries a whole continuous
   field in one FMI call (see :func:`pack`); FMI 2.0 has no array or binary type, and a per-scalar
   transfer costs ~50–150 ns a value in pythonfmu, ~10 ns packed.
+* Memory channels (1.3, optional, for hosts that load the FMU into their own process): three Integer
+  variables ``memory.<field>.base.lo``/``.base.hi``/``.size`` give the address and byte size of a
+  float64 buffer holding the whole field (OSMP's binary-variable convention, see
+  :func:`memory_names`); one FMI call and a memory copy move a field.
 """
 from __future__ import annotations
 
@@ -26,9 +30,10 @@ import sys
 from dataclasses import dataclass, field
 
 __all__ = ["Field", "Role", "ROLES", "STRUCTURE", "FLUID", "variable_names", "layout_names",
-           "UNITS", "CONTRACT_VERSION", "packed_name", "packable", "pack", "unpack"]
+           "UNITS", "CONTRACT_VERSION", "packed_name", "packable", "pack", "unpack", "memory_names",
+           "split_address", "join_address"]
 
-CONTRACT_VERSION = "1.2"
+CONTRACT_VERSION = "1.3"
 
 #: SI unit definitions used by the contract: name -> exponents (kg, m, s).
 UNITS = {
@@ -213,3 +218,35 @@ def unpack(text, count: int, what: str = "packed channel") -> bytes:
         return binascii.unhexlify(text)
     except (binascii.Error, ValueError) as exc:
         raise ValueError(f"{what}: not hexadecimal text ({exc})") from None
+
+
+# --- memory channels (contract 1.3) ------------------------------------------------------------------
+#: prefix of the three Integer variables that locate a field's buffer: ``memory.u.base.lo`` ...
+MEMORY_PREFIX = "memory."
+#: their roles, in the order a host sets or reads them (OSMP binary variables: base.lo, base.hi, size)
+MEMORY_PARTS = ("base.lo", "base.hi", "size")
+
+
+def memory_names(f: Field) -> tuple[str, str, str]:
+    """Names of the Integer variables of field ``f``'s memory channel: the low and high 32 bits of
+    the buffer's address and its size in bytes (8 per value; 0 = no buffer).
+
+    The buffer holds the field's values as native float64, C-contiguous, in value-reference order.
+    Output: after ``fmi2ExitInitializationMode`` and each ``fmi2DoStep`` the FMU reports a buffer it
+    owns, valid and unchanged until its next ``fmi2DoStep``, ``fmi2Set*``, ``fmi2SetFMUstate``,
+    ``fmi2Terminate`` or ``fmi2FreeInstance``; the host copies it. Input: the host sets the address
+    and size (size last, or all three in one call) of a buffer it owns, and keeps it valid and
+    unchanged until the FMU's next ``fmi2DoStep`` (or ``fmi2ExitInitializationMode``) returns; the
+    FMU copies it into the field (our FMUs do so at once, inside the ``fmi2SetInteger`` call)."""
+    return tuple(f"{MEMORY_PREFIX}{f.name}.{part}" for part in MEMORY_PARTS)
+
+
+def split_address(address: int) -> tuple[int, int]:
+    """(lo, hi): a 64-bit address as two signed 32-bit FMI Integers (two's complement)."""
+    lo, hi = address & 0xFFFFFFFF, (address >> 32) & 0xFFFFFFFF
+    return (lo - (1 << 32) if lo >= 1 << 31 else lo, hi - (1 << 32) if hi >= 1 << 31 else hi)
+
+
+def join_address(lo: int, hi: int) -> int:
+    """The address from its two FMI Integers (inverse of :func:`split_address`)."""
+    return (int(lo) & 0xFFFFFFFF) | ((int(hi) & 0xFFFFFFFF) << 32)

@@ -81,7 +81,7 @@ class Case:
     scheme: str = "explicit"
     implicit: dict = field(default_factory=dict)
     check_stability: bool = True
-    packed: bool = True          # exchange fields through packed channels where an FMU has them
+    channels: str = "memory"     # fastest exchange channel used where an FMU offers it (see fmu.Unit)
     probes: list = field(default_factory=list)
     output_dir: Path = Path("results")
     every: int = 1
@@ -301,7 +301,11 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     except TypeError as exc:
         raise c.err("implicit", str(exc)) from None
     check_stability = c.get("check_stability", bool, True)
-    packed = c.get("packed", bool, True)
+    from .fmu import CHANNELS
+    packed = c.get("packed", bool, True)     # the 1.2 spelling: packed = false is channels = "real"
+    channels = c.get("channels", str, "memory" if packed else "real",
+                     check=lambda v: None if v in CHANNELS else
+                     f"expected one of {', '.join(map(repr, CHANNELS))}, got {v!r}")
     c.finish()
     tm = _Reader(path, "time", top.get("time", dict))
     start = tm.get("start", (int, float), 0.0)
@@ -347,6 +351,6 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     return Case(path=path, text=text, name=name, description=description, structure=structure,
                 fluid=fluid, dt=float(dt), start=float(start), end=float(end), order=order,
                 loads=loads, support=float(support), normal_cos_min=float(cosmin), scheme=scheme,
-                implicit=implicit, check_stability=check_stability, packed=packed, probes=probes,
+                implicit=implicit, check_stability=check_stability, channels=channels, probes=probes,
                 output_dir=Path(output_dir) if output_dir else Path(odir), every=every,
                 plots=plots, fields=fields, snapshots=tuple(float(s) for s in snaps))

@@ -1,10 +1,12 @@
 """An FMU playing a contract role, loaded with fmpy, with one FMI call per field exchange.
 
 The master knows the FMU only through the contract (``interface.contract``): it finds each field's
-value references by their structured names, keeps them in ctypes arrays, and reads/writes whole
-fields through preallocated numpy buffers with the raw ``fmi2GetReal``/``fmi2SetReal`` calls, or,
-where the FMU has the field's packed channel (contract 1.2), with one ``fmi2GetString``/
-``fmi2SetString`` of the whole field (a fifth of the cost per value through pythonfmu).
+value references by their structured names, keeps them in ctypes arrays, and moves whole fields
+through preallocated numpy buffers by the fastest channel the FMU offers for the field:
+  * a memory channel (contract 1.3): one ``fmi2GetInteger``/``fmi2SetInteger`` of the buffer's
+    address and size, and one memory copy (the FMU is loaded into this process by fmpy);
+  * a packed channel (contract 1.2): one ``fmi2GetString``/``fmi2SetString`` of the whole field;
+  * the Real variables: one ``fmi2GetReal``/``fmi2SetReal`` of the whole field.
 """
 from __future__ import annotations
 
@@ -26,6 +28,10 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.fmi1 import calloc, free
 
 from interface import contract
+
+
+#: the kinds of exchange channel, fastest first (see :class:`Unit`)
+CHANNELS = ("memory", "packed", "real")
 
 
 class UnitError(RuntimeError):
@@ -145,8 +151,11 @@ class Unit:
     Parameters are given by FMI name (vector parameters as ``name[k]``); lists expand to ``name[1..]``.
     """
 
-    def __init__(self, path, role: str, *, name: str | None = None, packed: bool = True):
-        """``packed``: exchange fields through their packed channels where the FMU has them."""
+    def __init__(self, path, role: str, *, name: str | None = None, channels: str = "memory"):
+        """``channels``: the fastest kind of channel used where the FMU offers it, field by field:
+        "memory" (memory, else packed, else Real), "packed" (packed, else Real) or "real"."""
+        if channels not in CHANNELS:
+            raise ValueError(f"channels: expected one of {', '.join(map(repr, CHANNELS))}, got {channels!r}")
         self.path = Path(path)
         self.role = contract.ROLES[role]
         self.md = read_model_info(self.path)
@@ -173,12 +182,24 @@ class Unit:
             buf = np.zeros(len(vrs))
             self.fields[f.name] = buf.reshape(self.n, 3) if f.shape == "vector" else buf
         self._packed: dict[str, ctypes.Array] = {}
+        self._memory: dict[str, tuple] = {}
         for f in self.role.fields:
+            if f.name not in self.fields or not contract.packable(f):
+                continue
+            mv = [self.vars.get(nm) for nm in contract.memory_names(f)]
+            if channels == "memory" and all(v is not None and v.type == "Integer"
+                                            and v.causality == f.causality for v in mv):
+                vrs = (ctypes.c_uint * 3)(*(v.valueReference for v in mv))
+                buf = self.fields[f.name]
+                # an input: the address and size of our buffer, which never moves
+                where = (ctypes.c_int * 3)(*contract.split_address(buf.ctypes.data), buf.nbytes)
+                self._memory[f.name] = (vrs, where)
+                continue
             pv = self.vars.get(contract.packed_name(f))
-            if (packed and f.name in self.fields and contract.packable(f) and pv is not None
-                    and pv.type == "String" and pv.causality == f.causality):
+            if channels != "real" and pv is not None and pv.type == "String" and pv.causality == f.causality:
                 self._packed[f.name] = (ctypes.c_uint * 1)(pv.valueReference)
         self._text = (ctypes.c_char_p * 1)()
+        self._ints = (ctypes.c_int * 3)()
 
     # --- life cycle ------------------------------------------------------------------------------------
     def instantiate(self, parameters: dict | None = None, start_time: float = 0.0) -> None:
@@ -246,13 +267,24 @@ class Unit:
     def has(self, field: str) -> bool:
         return field in self.fields
 
-    def packed(self, field: str) -> bool:
-        """Whether ``field`` is exchanged through its packed channel."""
-        return field in self._packed
+    def channel(self, field: str) -> str:
+        """The channel ``field`` travels by: "memory", "packed" or "real"."""
+        return "memory" if field in self._memory else "packed" if field in self._packed else "real"
 
     def get(self, field: str) -> np.ndarray:
         """Read a whole field into its buffer (returned; do not keep a reference across calls)."""
         buf = self.fields[field]
+        mem = self._memory.get(field)
+        if mem is not None and self.role.field(field).causality == "output":
+            self._fmu.fmi2GetInteger(self._fmu.component, mem[0], 3, self._ints)
+            lo, hi, size = self._ints
+            address = contract.join_address(lo, hi)
+            if size != buf.nbytes or address == 0:
+                raise UnitError(f"{self.label}: {contract.MEMORY_PREFIX}{field}: expected a buffer of "
+                                f"{buf.nbytes} bytes ({buf.size} float64 values), got {size} bytes at "
+                                f"address {address:#x}")
+            ctypes.memmove(buf.ctypes.data, address, size)
+            return buf
         pvr = self._packed.get(field)
         if pvr is not None:
             self._fmu.fmi2GetString(self._fmu.component, pvr, 1, self._text)
@@ -272,6 +304,10 @@ class Unit:
         buf = self.fields[field]
         if values is not buf:
             buf[...] = values
+        mem = self._memory.get(field)
+        if mem is not None:      # the FMU copies buf (kept unchanged until its next doStep returns)
+            self._fmu.fmi2SetInteger(self._fmu.component, mem[0], 3, mem[1])
+            return
         pvr = self._packed.get(field)
         if pvr is not None:
             self._text[0] = contract.pack(buf).encode("ascii")

@@ -194,8 +194,8 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
     paths = paths or build_case(case, cache)
     t_build = time.perf_counter() - t_wall
     check_units(paths, cache=Path(cache) if cache else default_cache())
-    s = Unit(paths["structure"], "structure", name="structure", packed=case.packed)
-    f = Unit(paths["fluid"], "fluid", name="fluid", packed=case.packed)
+    s = Unit(paths["structure"], "structure", name="structure", channels=case.channels)
+    f = Unit(paths["fluid"], "fluid", name="fluid", channels=case.channels)
     ps = fmi_parameters(s, case.structure.parameters, f"{case.path}: [structure.parameters]")
     pf = fmi_parameters(f, case.fluid.parameters, f"{case.path}: [fluid.parameters]")
     implicit = None

@@ -13,6 +13,7 @@ from fmpy.validation import validate_fmu
 
 from fmus.build import build_fmu
 from fmus.geometry.generators import plate
+from interface import contract
 from interface.check import check_fmu
 from orchestrator.fmu import Unit
 
@@ -97,6 +98,13 @@ CASES = {
                          "'packed.f' must be a String with causality 'input'"),
     "packed constant field": (lambda x: x.replace('name="packed.u"', 'name="packed.x0"'),
                               "field 'x0' cannot have a packed channel"),
+    "memory as real": (lambda x: x.replace(_sv(x, "memory.u.size").group(0),
+                                           _sv(x, "memory.u.size").group(0).replace("<Integer", "<Real")),
+                       "'memory.u.size' must be an Integer with causality 'output'"),
+    "memory incomplete": (lambda x: x.replace(_sv(x, "memory.f.base.hi").group(0), ""),
+                          "memory channel of field 'f' is incomplete: no 'memory.f.base.hi'"),
+    "memory unknown part": (lambda x: x.replace('name="memory.v.size"', 'name="memory.v.length"'),
+                            "'memory.v.length' is not a memory channel variable"),
 }
 
 
@@ -157,9 +165,9 @@ def test_state_restore_is_bit_identical(ours, role):
 def test_fluid_may_take_vectors_or_normal_components(ours, tmp_path):
     """Contract 1.1: a fluid needs u or un and v or vn; ours has both, and the master gets the same
     result sending the normal components (a third of the values) as sending the vectors."""
-    def drop(prefix):   # the field's Real variables and its packed channel
-        return lambda x: re.sub(r'<ScalarVariable name="(%s\[[^"]*|packed\.%s)".*?</ScalarVariable>'
-                                % (prefix, prefix), "", x, flags=re.S)
+    def drop(prefix):   # the field's Real variables and its packed and memory channels
+        return lambda x: re.sub(r'<ScalarVariable name="(%s\[[^"]*|packed\.%s|memory\.%s\.[^"]*)"'
+                                r'.*?</ScalarVariable>' % (prefix, prefix, prefix), "", x, flags=re.S)
     only_normal = _mutated(ours["fluid"], tmp_path / "only_normal.fmu", lambda x: drop("v")(drop("u")(x)))
     only_vector = _mutated(ours["fluid"], tmp_path / "only_vector.fmu", lambda x: drop("vn")(drop("un")(x)))
     neither = _mutated(only_normal, tmp_path / "neither.fmu", drop("un"))
@@ -202,11 +210,11 @@ def test_packed_channels_carry_the_real_variables(ours, role):
     """Contract 1.2: a packed channel sets/reads exactly the field's Real variables (checked through
     fmpy's own per-variable getReal/setReal, a path independent of ours), bit for bit."""
     rng = np.random.default_rng(3)
-    u = Unit(ours[role], role, name=role)
+    u = Unit(ours[role], role, name=role, channels="packed")
     u.instantiate({"surface_density": 20.0} if role == "structure" else {"P0": 1e6})
     try:
         inp, out = ("f", "u") if role == "structure" else ("un", "p")
-        assert u.packed(inp) and u.packed(out)
+        assert u.channel(inp) == u.channel(out) == "packed"
         names = [f"{inp}[{i},{k}]" for i in range(1, u.n + 1) for k in (1, 2, 3)] if inp == "f" else \
             [f"{inp}[{i}]" for i in range(1, u.n + 1)]
         vrs = [u.vars[nm].valueReference for nm in names]
@@ -225,8 +233,70 @@ def test_packed_channels_carry_the_real_variables(ours, role):
         u.close()
 
 
+@pytest.mark.parametrize("role", ["structure", "fluid"])
+def test_memory_channels_carry_the_real_variables(ours, role):
+    """Contract 1.3: a memory channel sets/reads exactly the field's Real variables (checked through
+    fmpy's own per-variable getReal/setReal), bit for bit; an input is copied at once, so changing
+    the host's buffer afterwards changes nothing."""
+    rng = np.random.default_rng(4)
+    u = Unit(ours[role], role, name=role)
+    u.instantiate({"surface_density": 20.0} if role == "structure" else {"P0": 1e6})
+    try:
+        inp, out = ("f", "u") if role == "structure" else ("un", "p")
+        assert u.channel(inp) == u.channel(out) == "memory"
+        names = [f"{inp}[{i},{k}]" for i in range(1, u.n + 1) for k in (1, 2, 3)] if inp == "f" else \
+            [f"{inp}[{i}]" for i in range(1, u.n + 1)]
+        vrs = [u.vars[nm].valueReference for nm in names]
+        x = rng.standard_normal(len(vrs)) * 10.0 ** rng.integers(-300, 300, len(vrs))
+        u.set(inp, x.reshape(u.fields[inp].shape))
+        u.fields[inp][...] = -1.0                              # the FMU holds its own copy
+        assert np.array_equal(u._fmu.getReal(vrs), x)
+        y = rng.standard_normal(len(vrs))
+        u._fmu.setReal(vrs, list(y))
+        assert np.array_equal(u.get(inp).reshape(-1), y)      # an input reads back through the Reals
+        u.initialize()
+        u.do_step(0.0, 1e-5)
+        outs = [u.vars[nm].valueReference for nm in u.vars if re.fullmatch(rf"{out}\[[\d,]+\]", nm)]
+        assert np.array_equal(u.get(out).reshape(-1), u._fmu.getReal(outs))
+        assert np.abs(u.get(out)).max() > 0                   # a live output, not zeros
+    finally:
+        u.close()
+
+
+@pytest.mark.parametrize("bad", ["size", "address"])
+def test_memory_channel_rejects_a_wrong_size_or_no_address(ours, bad):
+    """A size that is not 8 bytes per value, or a size with no address, is reported at once through
+    the logger naming the variable, leaves the field unchanged, and fails the next doStep with the
+    same message (an exception in a pythonfmu setter would be fmi2Fatal)."""
+    from orchestrator.fmu import UnitError
+    u = Unit(ours["structure"], "structure", name="s")
+    u.instantiate({"surface_density": 20.0})
+    try:
+        u.set("f", np.ones((u.n, 3)))
+        u.initialize()
+        vrs = [u.vars[nm].valueReference for nm in ("memory.f.base.lo", "memory.f.base.hi", "memory.f.size")]
+        buf = np.full(3 * u.n + 1, 7.0)
+        values = ([*contract.split_address(buf.ctypes.data), buf.nbytes] if bad == "size"
+                  else [0, 0, 24 * u.n])
+        message = (f"memory.f.size: expected {24 * u.n} bytes ({3 * u.n} float64 values), got "
+                   f"{24 * u.n + 8}" if bad == "size" else "memory.f.size: the buffer address is 0")
+        u._fmu.setInteger(vrs, values)
+        assert any(message in m for m in u.messages if m.startswith("[ERROR]")), u.messages
+        assert u._fmu.getReal([u.vars["f[1,1]"].valueReference]) == [1.0]
+        with pytest.raises(UnitError, match=re.escape(message)):
+            u.do_step(0.0, 1e-6)
+    finally:
+        u.close()
+
+
+def test_address_split_round_trips():
+    for a in (0, 1, 0x7FFFFFFF, 0x80000000, 0xFFFFFFFF, 0x7F12_3456_789A_BCDE, 0xFFFF_FFFF_FFFF_FFF8):
+        lo, hi = contract.split_address(a)
+        assert -2 ** 31 <= lo < 2 ** 31 and -2 ** 31 <= hi < 2 ** 31
+        assert contract.join_address(lo, hi) == a
+
+
 def test_packed_channel_rejects_a_wrong_length():
-    from interface import contract
     x = np.arange(4.0)
     assert np.array_equal(np.frombuffer(contract.unpack(contract.pack(x), 4)), x)
     with pytest.raises(ValueError, match="packed.f: expected 64 hexadecimal characters"):
@@ -235,23 +305,25 @@ def test_packed_channel_rejects_a_wrong_length():
         contract.unpack("zz" * 32, 4, "packed.f")
 
 
-def test_master_gives_the_same_result_packed_or_not(ours):
-    """The master's exchange through packed channels equals the one through Real variables exactly."""
+def test_master_gives_the_same_result_by_every_channel(ours):
+    """The master's exchange through memory channels, packed channels and Real variables gives
+    identical histories (bit for bit)."""
     from orchestrator.master import Master
     runs = {}
-    for packed in (True, False):
-        m = Master(Unit(ours["structure"], "structure", name="s", packed=packed),
-                   Unit(ours["fluid"], "fluid", name="f", packed=packed), loads="conservative")
+    for channels in ("memory", "packed", "real"):
+        m = Master(Unit(ours["structure"], "structure", name="s", channels=channels),
+                   Unit(ours["fluid"], "fluid", name="f", channels=channels), loads="conservative")
         m.setup({"surface_density": 20.0}, {"P0": 1e6, "theta": 1e-4}, 0.0)
-        assert m.s.packed("f") == m.f.packed("vn") == packed
+        assert m.s.channel("f") == m.s.channel("u") == m.f.channel("vn") == m.f.channel("p") == channels
         hist = []
         for _ in range(30):
             m.step(2e-6)
             hist.append(np.concatenate([m.p_f, m.u_s.ravel(), m.v_s.ravel()]))
-        runs[packed] = np.array(hist)
+        runs[channels] = np.array(hist)
         m.close()
-    assert np.abs(runs[True]).max() > 1e5
-    assert np.array_equal(runs[True], runs[False])
+    assert np.abs(runs["real"]).max() > 1e5
+    assert np.array_equal(runs["memory"], runs["real"])
+    assert np.array_equal(runs["packed"], runs["real"])
 
 
 def test_contract_check_memo_never_hides_a_changed_fmu(ours, tmp_path):
