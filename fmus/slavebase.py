@@ -159,7 +159,7 @@ class UnitSlave(Fmi2Slave):
         # buffer; an output reports its view into the store (which never moves), an input copies the
         # host's buffer into the field as soon as its size is set
         self._memory = {}            # vr -> (field name, part 0..2)
-        self._mem_views, self._mem_in = {}, {}
+        self._mem_views, self._mem_in, self._mem_out = {}, {}, {}
         for f in names:
             if not contract.packable(f):
                 continue
@@ -170,8 +170,11 @@ class UnitSlave(Fmi2Slave):
                 self._mem_in[f.name] = [0, 0, 0]
             where = ("the low 32 bits of the address of", "the high 32 bits of the address of",
                      "the size in bytes of")
+            where_out = (*contract.split_address(view.ctypes.data), view.nbytes)
             for part, vname in enumerate(contract.memory_names(f)):
                 self._memory[vr] = (f.name, part)
+                if not inp:
+                    self._mem_out[vr] = where_out[part]
                 self._place(vr, Integer(
                     vname, causality=_CAUSALITY[f.causality], variability=Fmi2Variability.discrete,
                     start=0 if inp else None,
@@ -312,18 +315,19 @@ class UnitSlave(Fmi2Slave):
             super().set_string([vr for vr, _ in rest], [x for _, x in rest])
 
     def get_integer(self, vrs):
+        try:   # the usual request: memory-channel outputs only (their values never change)
+            return [self._mem_out[vr] for vr in vrs]
+        except KeyError:
+            pass
         out = []
         for vr in vrs:
             hit = self._memory.get(vr)
-            if hit is None:
-                out.append(super().get_integer([vr])[0])
-                continue
-            name, part = hit
-            if name in self._mem_in:                  # an input reads back what the host set
-                out.append(self._mem_in[name][part])
+            if vr in self._mem_out:
+                out.append(self._mem_out[vr])
+            elif hit is not None:                     # an input reads back what the host set
+                out.append(self._mem_in[hit[0]][hit[1]])
             else:
-                view = self._mem_views[name]
-                out.append(view.nbytes if part == 2 else contract.split_address(view.ctypes.data)[part])
+                out.append(super().get_integer([vr])[0])
         return out
 
     def set_integer(self, vrs, values):

@@ -193,13 +193,13 @@ class Unit:
                 buf = self.fields[f.name]
                 # an input: the address and size of our buffer, which never moves
                 where = (ctypes.c_int * 3)(*contract.split_address(buf.ctypes.data), buf.nbytes)
-                self._memory[f.name] = (vrs, where)
+                self._memory[f.name] = (tuple(vrs), tuple(where))
                 continue
             pv = self.vars.get(contract.packed_name(f))
             if channels != "real" and pv is not None and pv.type == "String" and pv.causality == f.causality:
                 self._packed[f.name] = (ctypes.c_uint * 1)(pv.valueReference)
+        self._groups: dict = {}
         self._text = (ctypes.c_char_p * 1)()
-        self._ints = (ctypes.c_int * 3)()
 
     # --- life cycle ------------------------------------------------------------------------------------
     def instantiate(self, parameters: dict | None = None, start_time: float = 0.0) -> None:
@@ -271,20 +271,55 @@ class Unit:
         """The channel ``field`` travels by: "memory", "packed" or "real"."""
         return "memory" if field in self._memory else "packed" if field in self._packed else "real"
 
+    def _group(self, names: tuple, causality: str):
+        """(fields of ``names`` with memory channels, their value references in one ctypes array,
+        the matching ctypes Integer array: our buffers' addresses and sizes for inputs, room for the
+        FMU's for outputs), cached per tuple of names."""
+        key = (names, causality)
+        hit = self._groups.get(key)
+        if hit is None:
+            mem = tuple(n for n in names if n in self._memory
+                        and self.role.field(n).causality == causality)
+            vrs = [vr for n in mem for vr in self._memory[n][0]]
+            ints = [x for n in mem for x in self._memory[n][1]] if causality == "input" else [0] * len(vrs)
+            hit = self._groups[key] = (mem, (ctypes.c_uint * len(vrs))(*vrs), (ctypes.c_int * len(vrs))(*ints))
+        return hit
+
+    def get_many(self, names: tuple) -> list[np.ndarray]:
+        """Read several fields into their buffers (returned, in order), the ones with memory
+        channels in a single ``fmi2GetInteger`` call."""
+        mem, vrs, ints = self._group(names, "output")
+        if mem:
+            self._fmu.fmi2GetInteger(self._fmu.component, vrs, len(vrs), ints)
+            for k, name in enumerate(mem):
+                buf = self.fields[name]
+                lo, hi, size = ints[3 * k:3 * k + 3]
+                address = contract.join_address(lo, hi)
+                if size != buf.nbytes or address == 0:
+                    raise UnitError(f"{self.label}: {contract.MEMORY_PREFIX}{name}: expected a buffer "
+                                    f"of {buf.nbytes} bytes ({buf.size} float64 values), got {size} "
+                                    f"bytes at address {address:#x}")
+                ctypes.memmove(buf.ctypes.data, address, size)
+        return [self.fields[n] if n in mem else self.get(n) for n in names]
+
+    def set_many(self, values: dict) -> None:
+        """Set several fields, the ones with memory channels in a single ``fmi2SetInteger`` call."""
+        mem, vrs, ints = self._group(tuple(values), "input")
+        for name in mem:
+            buf = self.fields[name]
+            if values[name] is not buf:
+                buf[...] = values[name]
+        if mem:   # the FMU copies the buffers (kept unchanged until its next doStep returns)
+            self._fmu.fmi2SetInteger(self._fmu.component, vrs, len(vrs), ints)
+        for name, x in values.items():
+            if name not in mem:
+                self.set(name, x)
+
     def get(self, field: str) -> np.ndarray:
         """Read a whole field into its buffer (returned; do not keep a reference across calls)."""
         buf = self.fields[field]
-        mem = self._memory.get(field)
-        if mem is not None and self.role.field(field).causality == "output":
-            self._fmu.fmi2GetInteger(self._fmu.component, mem[0], 3, self._ints)
-            lo, hi, size = self._ints
-            address = contract.join_address(lo, hi)
-            if size != buf.nbytes or address == 0:
-                raise UnitError(f"{self.label}: {contract.MEMORY_PREFIX}{field}: expected a buffer of "
-                                f"{buf.nbytes} bytes ({buf.size} float64 values), got {size} bytes at "
-                                f"address {address:#x}")
-            ctypes.memmove(buf.ctypes.data, address, size)
-            return buf
+        if field in self._memory and self.role.field(field).causality == "output":
+            return self.get_many((field,))[0]
         pvr = self._packed.get(field)
         if pvr is not None:
             self._fmu.fmi2GetString(self._fmu.component, pvr, 1, self._text)
@@ -304,9 +339,8 @@ class Unit:
         buf = self.fields[field]
         if values is not buf:
             buf[...] = values
-        mem = self._memory.get(field)
-        if mem is not None:      # the FMU copies buf (kept unchanged until its next doStep returns)
-            self._fmu.fmi2SetInteger(self._fmu.component, mem[0], 3, mem[1])
+        if field in self._memory and self.role.field(field).causality == "input":
+            self.set_many({field: buf})
             return
         pvr = self._packed.get(field)
         if pvr is not None:

@@ -8,7 +8,8 @@ One communication step [t, t+dt], ``order="fluid_first"`` (the paper's):
 ``order="structure_first"``: the structure steps first with the loads at t, then the fluid with the
 motion at t+dt.
 
-Exchanges use preallocated buffers: one FMI call per field and direction per step.
+Exchanges use preallocated buffers: one FMI call per field and direction per step, or one for all
+of a unit's fields with memory channels (contract 1.3).
 """
 from __future__ import annotations
 
@@ -145,8 +146,7 @@ class Master:
     def _motion_from_structure(self) -> None:
         """Read the structure motion and map it to the fluid elements (into u_f_new, v_f_new)."""
         tic = time.perf_counter()
-        self.u_s = self.s.get("u")
-        self.v_s = self.s.get("v")
+        self.u_s, self.v_s = self.s.get_many(("u", "v"))
         t1 = time.perf_counter()
         if self._fused:          # (un, vn) at the elements, into _uvn_f
             self._uv_s[:, 0] = self.u_s.reshape(-1)
@@ -175,8 +175,7 @@ class Master:
         if self._fused:
             self._un_f[...] = self._uvn_f[:, 0]
             self._vn_f[...] = self._uvn_f[:, 1]
-            self.f.set("un", self._un_f)
-            self.f.set("vn", self._vn_f)
+            self.f.set_many({"un": self._un_f, "vn": self._vn_f})
         else:
             self.u_f[...] = self.u_f_new
             self.v_f[...] = self.v_f_new
