@@ -368,10 +368,13 @@ def _progress(n, name, progress):
 
 
 def _summary(case, master, status, message, steps, t_wall, t_build, h5):
-    summ = {"scheme": case.scheme,"case": case.name, "status": status, "message": message, "steps": steps,
+    summ = {"scheme": case.scheme, "case": case.name, "status": status, "message": message, "steps": steps,
             "dt": case.dt, "t_end": getattr(master, "t", case.start), "results": str(h5),
             "wall_time": time.perf_counter() - t_wall, "build_time": t_build,
-            "timers": master.timers.as_dict(), "work_interface": master.work_interface}
+            "timers": master.timers.as_dict(), "work_interface": master.work_interface,
+            "channels": {role: {k: unit.channel(k) for k in sorted(unit.fields)
+                                if contract_module.packable(unit.role.field(k))}
+                         for role, unit in (("structure", master.s), ("fluid", master.f))}}
     if master.implicit is not None and master.implicit.iterations:
         it = np.array(master.implicit.iterations)
         summ["iterations"] = {"accelerator": master.implicit.options.accelerator,

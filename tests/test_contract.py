@@ -339,3 +339,14 @@ def test_contract_check_memo_never_hides_a_changed_fmu(ours, tmp_path):
     with pytest.raises(ContractError, match=r"p\[2\]"):
         check_units({"fluid": bad}, cache=cache)
     assert len(list((cache / "checked").iterdir())) == 1
+
+
+def test_case_channels_option(tmp_path):
+    """[coupling] channels picks the fastest channel; the 1.2 spelling packed = false means "real"."""
+    from orchestrator.case import load_case
+    base = (Path(__file__).parent.parent / "orchestrator" / "cases" / "taylor_plate.toml").read_text()
+    for extra, want in (("", "memory"), ('channels = "packed"', "packed"), ("packed = false", "real"),
+                        ("packed = true", "memory")):
+        path = tmp_path / "c.toml"
+        path.write_text(base.replace("[coupling]", "[coupling]\n" + extra, 1))
+        assert load_case(path).channels == want

@@ -52,6 +52,9 @@ def test_plots_and_summary(short_run):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "completed" and s["steps"] == 60
     assert set(s["timers"]) >= {"fluid", "structure", "mapping", "exchange", "setup"}
+    # the channel each time-varying field travelled by: ours offer memory channels for all of them
+    assert s["channels"]["structure"] == {"f": "memory", "p": "memory", "u": "memory", "v": "memory"}
+    assert set(s["channels"]["fluid"].values()) == {"memory"} and "vn" in s["channels"]["fluid"]
     assert s["probes"]["head_uz"]["peak"] > 0
     assert s["force_balance"]["max_rel"] < 1e-12        # conservative loads
     assert "interface_work_vs_structure_energy_rel" in s["energy"]

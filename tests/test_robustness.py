@@ -60,6 +60,8 @@ BAD = [
      "has no parameter 'tau'"),
     ("bad order", lambda s: s.replace("dt = 1.0e-6", 'dt = 1.0e-6\norder = "sideways"'),
      "[coupling] order: expected 'fluid_first' or 'structure_first'"),
+    ("bad channels", lambda s: s.replace("dt = 1.0e-6", 'dt = 1.0e-6\nchannels = "shared"'),
+     "[coupling] channels: expected one of 'memory', 'packed', 'real', got 'shared'"),
     ("dt longer than run", lambda s: s.replace("dt = 1.0e-6", "dt = 1.0"), "longer than the run"),
     ("probe on missing field", lambda s: s.replace('field = "v"', 'field = "temperature"'),
      "no field 'temperature'"),
