@@ -205,55 +205,29 @@ def test_fluid_may_take_vectors_or_normal_components(ours, tmp_path):
     np.testing.assert_allclose(runs["normal"], runs["vector"], rtol=0, atol=1e-12 * np.abs(runs["vector"]).max())
 
 
+@pytest.mark.parametrize("channel", ["packed", "memory"])
 @pytest.mark.parametrize("role", ["structure", "fluid"])
-def test_packed_channels_carry_the_real_variables(ours, role):
-    """Contract 1.2: a packed channel sets/reads exactly the field's Real variables (checked through
-    fmpy's own per-variable getReal/setReal, a path independent of ours), bit for bit."""
+def test_fast_channels_carry_the_real_variables(ours, role, channel):
+    """Contract 1.2 / 1.3: a packed or memory channel sets/reads exactly the field's Real variables
+    (checked through fmpy's own per-variable getReal/setReal, a path independent of ours), bit for
+    bit; the FMU keeps its own copy of an input, so changing the host's buffer afterwards changes
+    nothing."""
     rng = np.random.default_rng(3)
-    u = Unit(ours[role], role, name=role, channels="packed")
+    u = Unit(ours[role], role, name=role, channels=channel)
     u.instantiate({"surface_density": 20.0} if role == "structure" else {"P0": 1e6})
     try:
         inp, out = ("f", "u") if role == "structure" else ("un", "p")
-        assert u.channel(inp) == u.channel(out) == "packed"
+        assert u.channel(inp) == u.channel(out) == channel
         names = [f"{inp}[{i},{k}]" for i in range(1, u.n + 1) for k in (1, 2, 3)] if inp == "f" else \
             [f"{inp}[{i}]" for i in range(1, u.n + 1)]
         vrs = [u.vars[nm].valueReference for nm in names]
         x = rng.standard_normal(len(vrs)) * 10.0 ** rng.integers(-300, 300, len(vrs))
         u.set(inp, x.reshape(u.fields[inp].shape))
+        u.fields[inp][...] = -1.0
         assert np.array_equal(u._fmu.getReal(vrs), x)
         y = rng.standard_normal(len(vrs))
         u._fmu.setReal(vrs, list(y))
-        assert np.array_equal(u.get(inp).reshape(-1), y)      # an input packed channel reads back
-        u.initialize()
-        u.do_step(0.0, 1e-5)
-        outs = [u.vars[nm].valueReference for nm in u.vars if re.fullmatch(rf"{out}\[[\d,]+\]", nm)]
-        assert np.array_equal(u.get(out).reshape(-1), u._fmu.getReal(outs))
-        assert np.abs(u.get(out)).max() > 0                   # a live output, not zeros
-    finally:
-        u.close()
-
-
-@pytest.mark.parametrize("role", ["structure", "fluid"])
-def test_memory_channels_carry_the_real_variables(ours, role):
-    """Contract 1.3: a memory channel sets/reads exactly the field's Real variables (checked through
-    fmpy's own per-variable getReal/setReal), bit for bit; an input is copied at once, so changing
-    the host's buffer afterwards changes nothing."""
-    rng = np.random.default_rng(4)
-    u = Unit(ours[role], role, name=role)
-    u.instantiate({"surface_density": 20.0} if role == "structure" else {"P0": 1e6})
-    try:
-        inp, out = ("f", "u") if role == "structure" else ("un", "p")
-        assert u.channel(inp) == u.channel(out) == "memory"
-        names = [f"{inp}[{i},{k}]" for i in range(1, u.n + 1) for k in (1, 2, 3)] if inp == "f" else \
-            [f"{inp}[{i}]" for i in range(1, u.n + 1)]
-        vrs = [u.vars[nm].valueReference for nm in names]
-        x = rng.standard_normal(len(vrs)) * 10.0 ** rng.integers(-300, 300, len(vrs))
-        u.set(inp, x.reshape(u.fields[inp].shape))
-        u.fields[inp][...] = -1.0                              # the FMU holds its own copy
-        assert np.array_equal(u._fmu.getReal(vrs), x)
-        y = rng.standard_normal(len(vrs))
-        u._fmu.setReal(vrs, list(y))
-        assert np.array_equal(u.get(inp).reshape(-1), y)      # an input reads back through the Reals
+        assert np.array_equal(u.get(inp).reshape(-1), y)      # an input reads back
         u.initialize()
         u.do_step(0.0, 1e-5)
         outs = [u.vars[nm].valueReference for nm in u.vars if re.fullmatch(rf"{out}\[[\d,]+\]", nm)]
