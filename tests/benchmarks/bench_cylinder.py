@@ -6,10 +6,11 @@ Prints, for the shipped case paper_5_1_longitudinal (1,986 particles, 1,984 pane
     cold (BEM operator assembled: fluid parameter operator_cache = 0) and warm (the operator of
     this mesh reused from the cache, as on every run after the first);
   * the same loop with the unit classes called in-process (no FMI), and the ratio;
-  * the mesh study at the paper's resolution: element size 0.03 (972 particles) vs 0.024 (1,986):
-    change of the rigid displacement and of the head/mid-length probe histories.
+  * the mesh study at the paper's resolution: element size 0.03 (972 particles) vs 0.024 (1,986),
+    and any other sizes given (--mesh-sizes 0.03 0.019): change of the rigid displacement and of the
+    head/mid-length probe histories against the 0.024 run.
 
-    python tests/benchmarks/bench_cylinder.py [--end 2e-3] [--no-mesh-study]
+    python tests/benchmarks/bench_cylinder.py [--end 2e-3] [--no-mesh-study] [--mesh-sizes H ...]
 """
 from __future__ import annotations
 
@@ -99,6 +100,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--end", type=float, default=2e-3)
     ap.add_argument("--no-mesh-study", action="store_true")
+    ap.add_argument("--mesh-sizes", type=float, nargs="*", default=[0.03],
+                    help="element sizes (m) of the mesh study, each compared with the case's 0.024")
     ap.add_argument("--dt-study", type=float, nargs="*", default=[],
                     help="also run these communication steps (s) and compare with 1 us")
     args = ap.parse_args()
@@ -134,7 +137,7 @@ def main():
           f"{loop_fmi / loop_ip:.2f}; FMI exchange = {tmr['exchange'] / s['wall'] * 100:.1f} % of the run")
     studies = [(f"dt = {dt:.3g} vs 1e-06 s", dict(dt=dt)) for dt in args.dt_study]
     if not args.no_mesh_study:
-        studies.append(("mesh study h = 0.03 vs 0.024", dict(h=0.03)))
+        studies += [(f"mesh study h = {h:g} vs 0.024", dict(h=h)) for h in args.mesh_sizes]
     for i, (what, kw) in enumerate(studies):
         c = fmi_run(args.end, cache, out + f"/study{i}", **kw)
         a, b = s["series"], c["series"]
@@ -142,8 +145,10 @@ def main():
             print(f"{what}: wall {c['wall']:.1f} s, FMI exchange {c['timers']['exchange']:.2f} s")
         for k in ("rigid", "head_ux", "mid_radial"):
             yb = np.interp(a["t"], b["t"], b[k])
+            pa, pb = a[k][np.argmax(np.abs(a[k]))], b[k][np.argmax(np.abs(b[k]))]
             print(f"{what}: {k}: max history change "
-                  f"{np.abs(a[k] - yb).max() / np.abs(a[k]).max() * 100:.1f} % of peak; final "
+                  f"{np.abs(a[k] - yb).max() / np.abs(a[k]).max() * 100:.1f} % of peak; peak "
+                  f"{pb:.4e} vs {pa:.4e} ({(pb / pa - 1) * 100:+.1f} %); final "
                   f"{b[k][-1]:.4e} vs {a[k][-1]:.4e}")
 
 
