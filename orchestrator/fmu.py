@@ -375,13 +375,18 @@ class Unit:
         self.messages.append(f"[{_LABEL[status] if status < 6 else status}] {text}")
 
     def _call(self, what, fn):
+        n0 = len(self.messages)
         try:
             return fn()
         except Exception as exc:
             if getattr(exc, "status", None) == 4:   # fmi2Fatal: no further FMI call is allowed
                 self._fatal = True
             detail = ""
-            errors = [m for m in self.messages if m.startswith(("[ERROR]", "[FATAL]"))]
+            # the unit's own error message of this call, before pythonfmu's generic fatal one
+            # (pythonfmu turns any exception in exitInitializationMode into fmi2Fatal)
+            new = self.messages[n0:]
+            errors = ([m for m in new if m.startswith("[ERROR]")] or [m for m in new if m.startswith("[FATAL]")]
+                      or [m for m in self.messages if m.startswith(("[ERROR]", "[FATAL]"))])
             if errors:
                 lines = [ln for ln in errors[-1].splitlines() if ln.strip()]
                 # our slaves: the first line names the cause; pythonfmu's own fatal message puts

@@ -237,17 +237,20 @@ def test_fast_channels_carry_the_real_variables(ours, role, channel):
         u.close()
 
 
+@pytest.mark.parametrize("when", ["initialization", "step"])
 @pytest.mark.parametrize("bad", ["size", "address"])
-def test_memory_channel_rejects_a_wrong_size_or_no_address(ours, bad):
+def test_memory_channel_rejects_a_wrong_size_or_no_address(ours, bad, when):
     """A size that is not 8 bytes per value, or a size with no address, is reported at once through
-    the logger naming the variable, leaves the field unchanged, and fails the next doStep with the
-    same message (an exception in a pythonfmu setter would be fmi2Fatal)."""
+    the logger naming the variable, leaves the field unchanged, and fails the next
+    exitInitializationMode or doStep with the same message (an exception in a pythonfmu setter
+    would be fmi2Fatal; in exitInitializationMode pythonfmu can only report fmi2Fatal)."""
     from orchestrator.fmu import UnitError
     u = Unit(ours["structure"], "structure", name="s")
     u.instantiate({"surface_density": 20.0})
     try:
         u.set("f", np.ones((u.n, 3)))
-        u.initialize()
+        if when == "step":
+            u.initialize()
         vrs = [u.vars[nm].valueReference for nm in ("memory.f.base.lo", "memory.f.base.hi", "memory.f.size")]
         buf = np.full(3 * u.n + 1, 7.0)
         values = ([*contract.split_address(buf.ctypes.data), buf.nbytes] if bad == "size"
@@ -258,7 +261,7 @@ def test_memory_channel_rejects_a_wrong_size_or_no_address(ours, bad):
         assert any(message in m for m in u.messages if m.startswith("[ERROR]")), u.messages
         assert u._fmu.getReal([u.vars["f[1,1]"].valueReference]) == [1.0]
         with pytest.raises(UnitError, match=re.escape(message)):
-            u.do_step(0.0, 1e-6)
+            u.initialize() if when == "initialization" else u.do_step(0.0, 1e-6)
     finally:
         u.close()
 
