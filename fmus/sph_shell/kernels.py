@@ -1,5 +1,6 @@
 """Parallel numba kernels of the shell's time loop: stress-point strains and forces, the J2
-section, the transposed scatter to the particles and the particle updates.
+section, the transposed scatter to the particles, the follower pressure forces and the particle
+updates.
 
 Sparse operators are CSR triples ``(indptr, indices, data)`` with int32 indices sorted per row;
 every product runs in parallel over its output rows (no atomics) and sums a row in index order,
@@ -165,6 +166,27 @@ def particle_forces(g12t, nt, F, Fs, d, fh, gh, f, m):
         m[i, 0] = d[i, 1] * g2 - d[i, 2] * g1
         m[i, 1] = d[i, 2] * g0 - d[i, 0] * g2
         m[i, 2] = d[i, 0] * g1 - d[i, 1] * g0
+
+
+@njit(**_PAR)
+def follower_forces(x, cells, scatter, p, an, f):
+    """Follower pressure forces f (n, 3) N = -p_i (A n)_i at the current positions x (n, 3) m:
+    (A n)_i = row i of ``scatter`` (CSR, n x m) applied to the cells' area vectors an (m, 3) m²,
+    written into ``an``. A cell's area vector is 1/2 (x2 - x0) x (x3 - x1), which equals the sum
+    of those of its triangles (0, 1, 2) and (0, 2, 3) for any quadrilateral, and that of the
+    triangle when node 3 repeats node 2. p (n,) Pa, positive in compression."""
+    for c in prange(cells.shape[0]):
+        i0, i1, i2, i3 = cells[c, 0], cells[c, 1], cells[c, 2], cells[c, 3]
+        ax, ay, az = x[i2, 0] - x[i0, 0], x[i2, 1] - x[i0, 1], x[i2, 2] - x[i0, 2]
+        bx, by, bz = x[i3, 0] - x[i1, 0], x[i3, 1] - x[i1, 1], x[i3, 2] - x[i1, 2]
+        an[c, 0] = 0.5 * (ay * bz - az * by)
+        an[c, 1] = 0.5 * (az * bx - ax * bz)
+        an[c, 2] = 0.5 * (ax * by - ay * bx)
+    for i in prange(f.shape[0]):
+        s0, s1, s2 = _row(scatter, np.int64(i), an)
+        f[i, 0] = -p[i] * s0
+        f[i, 1] = -p[i] * s1
+        f[i, 2] = -p[i] * s2
 
 
 @njit(cache=True)

@@ -16,8 +16,7 @@ import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from . import kernels
-from .discretization import (LAYOUTS, node_areas, node_normals, node_scatter,
-                             triangle_area_vectors)
+from .discretization import LAYOUTS, node_areas, node_normals, node_scatter
 from .discretization import stress_points as make_stress_points
 from .material import Material, ShellSection
 from .mls import mls_operators, tangent_frames
@@ -116,6 +115,9 @@ class SPHShell:
         self.t1, self.t2 = tangent_frames(self.D)
         self.area0 = node_areas(X, cells)
         self._scatter = node_scatter(cells, n)
+        self._scatter32 = _csr32(self._scatter)
+        self._cells = np.ascontiguousarray(cells, dtype=np.int64)
+        self._cell_an = np.empty((len(cells), 3))        # work array of follower_forces
 
         # stress points and constant MLS operators
         spts = make_stress_points(X, cells, stress_points)
@@ -436,14 +438,15 @@ class SPHShell:
     # ------------------------------------------------------------------ loads and supports
     def pressure_forces(self, pressure, x=None):
         """Follower pressure forces (n,3) N: f_a = -p_a (A n)_a with (A n)_a the share of the
-        current area vectors (into the fluid) of the adjacent cells."""
-        x = self.x if x is None else x
-        an = self._scatter @ triangle_area_vectors(x, self.cells).sum(axis=1)
-        return -pressure[:, None] * an
+        current area vectors (into the fluid) of the adjacent cells (``kernels.follower_forces``)."""
+        x = _c(self.x if x is None else x)
+        f = np.empty((self.n, 3))
+        kernels.follower_forces(x, self._cells, self._scatter32, _c(pressure), self._cell_an, f)
+        return f
 
     def current_normals(self):
         """Unit node normals (n,3) of the current configuration (into the fluid)."""
-        an = self._scatter @ triangle_area_vectors(self.x, self.cells).sum(axis=1)
+        an = -self.pressure_forces(np.ones(self.n))
         return an / np.linalg.norm(an, axis=1)[:, None]
 
     def _external(self, pressure, forces):

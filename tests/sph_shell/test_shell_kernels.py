@@ -7,8 +7,9 @@ import copy
 import numpy as np
 import pytest
 
-from fmus.geometry.generators import cube_sphere, plate
+from fmus.geometry.generators import cube_sphere, plate, sphere
 from fmus.sph_shell import SPHShell
+from fmus.sph_shell.discretization import triangle_area_vectors
 from fmus.sph_shell.rotation import quaternion_rotate, quaternion_step
 from shell_cases import section, ss_plate
 
@@ -73,11 +74,21 @@ def _accelerations(sh, f_ext, f_int, m_ext, m_int, d):
     return a, alpha - np.einsum("ij,ij->i", alpha, d)[:, None] * d
 
 
+def reference_external(sh, pressure, forces):
+    """External forces (n, 3) N with numpy/scipy: the follower pressure as the scatter of the
+    summed area vectors of each cell's two triangles, plus the forces."""
+    f = np.zeros((sh.n, 3)) if forces is None else forces.copy()
+    if pressure is not None:
+        an = sh._scatter @ triangle_area_vectors(sh.x, sh.cells).sum(axis=1)
+        f -= pressure[:, None] * an
+    return f
+
+
 def reference_step(sh, h, pressure=None, forces=None):
     """One sub-step of length h (s) of the velocity-Verlet scheme with numpy and scipy only;
     returns x, v, d, omega, q and the work increments (internal, external, damping)."""
     c, hh = sh.damping, 0.5 * h
-    f_ext = sh._external(pressure, forces)
+    f_ext = reference_external(sh, pressure, forces)
     a, alpha = _accelerations(sh, f_ext, sh.f_int, sh.m_ext, sh.m_int, sh.d)
     vh = sh.v * (1.0 - c * hh) + hh * a
     wh = sh.omega * (1.0 - c * hh) + hh * alpha
@@ -88,7 +99,7 @@ def reference_step(sh, h, pressure=None, forces=None):
     d = quaternion_rotate(q, sh.D)
     f_int, m_int, _, _ = reference_internal_forces(sh, x, d, sh.section_state)
     sh.x = x                                    # the follower pressure acts at the new x
-    f_ext1 = sh._external(pressure, forces) if pressure is not None else f_ext
+    f_ext1 = reference_external(sh, pressure, forces) if pressure is not None else f_ext
     a, alpha = _accelerations(sh, f_ext1, f_int, sh.m_ext, m_int, d)
     v = (vh + hh * a) / (1.0 + c * hh)
     w = (wh + hh * alpha) / (1.0 + c * hh)
@@ -135,6 +146,23 @@ def test_kernel_strains_and_forces_match_scipy(name):
         _close(dis, disr)
 
 
+@pytest.mark.parametrize("mesh", ["quad_sphere", "tri_sphere", "plate"])
+def test_kernel_follower_pressure_matches_numpy(mesh):
+    """kernels.follower_forces (one cross product of the diagonals per cell) against the sum of the
+    two triangles' area vectors scattered with scipy, on a deformed shell; triangles (node 3 =
+    node 2) included."""
+    m = {"quad_sphere": lambda: cube_sphere(1.0, 4), "tri_sphere": lambda: sphere(1.0, 80, kind="tri"),
+         "plate": lambda: plate(1.0, 1.0, 6, 5)}[mesh]()
+    sh = SPHShell(m, section(t=0.02))
+    if mesh == "tri_sphere":
+        assert np.all(sh.cells[:, 3] == sh.cells[:, 2])
+    sh.x = _deformed(sh, seed=2, amp=0.03)[0]
+    p = 1e6 * (1.0 + np.random.default_rng(5).random(sh.n))
+    _close(sh.pressure_forces(p), reference_external(sh, p, None))
+    an = sh._scatter @ triangle_area_vectors(sh.x, sh.cells).sum(axis=1)
+    _close(sh.current_normals(), an / np.linalg.norm(an, axis=1)[:, None])
+
+
 @pytest.mark.parametrize("case", ["damped_supported_forces", "free_pressure", "plastic_pressure"])
 def test_kernel_step_matches_scipy(case):
     if case == "damped_supported_forces":
@@ -158,7 +186,7 @@ def test_kernel_step_matches_scipy(case):
     ref = copy.deepcopy(sh)
     W0 = dict(sh._W)
     sh.step(sh.t, h, pressure=pressure, forces=forces)
-    ref.f_ext = ref._external(pressure, forces)       # step() sets the held load first
+    ref.f_ext = reference_external(ref, pressure, forces)   # step() sets the held load first
     x, v, d, w, q, (wi, we, wd) = reference_step(ref, h, pressure, forces)
     for a, b in ((sh.x, x), (sh.v, v), (sh.d, d), (sh.omega, w), (sh.q, q)):
         _close(a, b)
