@@ -120,6 +120,8 @@ def main():
             print(f"  {k:10s} {tmr[k]:8.2f} s  ({tmr[k] / s['wall'] * 100:5.1f} %)"
                   + ("" if k == "setup" else f"  {tmr[k] / n * 1e3:.3f} ms/step"))
         print(f"  FMI exchange = {tmr['exchange'] / s['wall'] * 100:.1f} % of the run")
+    bem = runs["cold"]["timers"]["setup"] - runs["warm"]["timers"]["setup"]
+    print(f"  BEM assembly inside the fluid FMU ~ cold setup - warm setup = {bem:.2f} s")
     print(f"  peak memory (max RSS of this process): "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
     print(f"  energy: {s['energy']}")
