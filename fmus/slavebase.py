@@ -159,13 +159,12 @@ class UnitSlave(Fmi2Slave):
         # buffer; an output reports its view into the store (which never moves), an input copies the
         # host's buffer into the field as soon as its size is set
         self._memory = {}            # vr -> (field name, part 0..2)
-        self._mem_views, self._mem_in, self._mem_out = {}, {}, {}
+        self._mem_in, self._mem_out = {}, {}    # input: field -> [lo, hi, size]; output: vr -> value
         for f in names:
             if not contract.packable(f):
                 continue
             view = self.fields[f.name]
             inp = f.causality == "input"
-            self._mem_views[f.name] = view
             if inp:
                 self._mem_in[f.name] = [0, 0, 0]
             where = ("the low 32 bits of the address of", "the high 32 bits of the address of",
@@ -345,7 +344,7 @@ class UnitSlave(Fmi2Slave):
             lo, hi, size = self._mem_in[name]
             if size == 0:
                 continue
-            view = self._mem_views[name]
+            view = self.fields[name]
             address = contract.join_address(lo, hi)
             if size != view.nbytes or address == 0:
                 what = (f"expected {view.nbytes} bytes ({view.size} float64 values), got {size}"

@@ -193,7 +193,7 @@ class Unit:
                 buf = self.fields[f.name]
                 # an input: the address and size of our buffer, which never moves
                 where = (ctypes.c_int * 3)(*contract.split_address(buf.ctypes.data), buf.nbytes)
-                self._memory[f.name] = (tuple(vrs), tuple(where))
+                self._memory[f.name] = (tuple(vrs), tuple(where), f.causality)
                 continue
             pv = self.vars.get(contract.packed_name(f))
             if channels != "real" and pv is not None and pv.type == "String" and pv.causality == f.causality:
@@ -278,8 +278,7 @@ class Unit:
         key = (names, causality)
         hit = self._groups.get(key)
         if hit is None:
-            mem = tuple(n for n in names if n in self._memory
-                        and self.role.field(n).causality == causality)
+            mem = tuple(n for n in names if self._memory.get(n, (None,) * 3)[2] == causality)
             vrs = [vr for n in mem for vr in self._memory[n][0]]
             ints = [x for n in mem for x in self._memory[n][1]] if causality == "input" else [0] * len(vrs)
             hit = self._groups[key] = (mem, (ctypes.c_uint * len(vrs))(*vrs), (ctypes.c_int * len(vrs))(*ints))
@@ -318,7 +317,7 @@ class Unit:
     def get(self, field: str) -> np.ndarray:
         """Read a whole field into its buffer (returned; do not keep a reference across calls)."""
         buf = self.fields[field]
-        if field in self._memory and self.role.field(field).causality == "output":
+        if self._memory.get(field, (None,) * 3)[2] == "output":
             return self.get_many((field,))[0]
         pvr = self._packed.get(field)
         if pvr is not None:
@@ -339,7 +338,7 @@ class Unit:
         buf = self.fields[field]
         if values is not buf:
             buf[...] = values
-        if field in self._memory and self.role.field(field).causality == "input":
+        if self._memory.get(field, (None,) * 3)[2] == "input":
             self.set_many({field: buf})
             return
         pvr = self._packed.get(field)

@@ -161,13 +161,13 @@ class Master:
     def send_motion(self) -> None:
         """Set the fluid's motion inputs from u_f, v_f: their normal components un, vn when the fluid
         has them (the contract lets it take either form), else the vectors."""
-        f = self.f
+        values = {}
         for vec, nrm, x, xn in (("u", "un", self.u_f, self._un_f), ("v", "vn", self.v_f, self._vn_f)):
             if self._send_normal[vec]:
-                np.einsum("jk,jk->j", x, self.nf, out=xn)
-                f.set(nrm, xn)
+                values[nrm] = np.einsum("jk,jk->j", x, self.nf, out=xn)
             else:
-                f.set(vec, x)
+                values[vec] = x
+        self.f.set_many(values)
 
     def _motion_to_fluid(self) -> None:
         self._motion_from_structure()

@@ -157,7 +157,9 @@ class SPHShell:
             self._j2 = _j2_arguments(section)
         A, Dm, S = self._elastic or (np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((2, 2)))
         self._moduli = (np.array([A, Dm]), _c(S))
-        self._ref = np.zeros((ns, 8))                      # raw strains at X, D (exact zero there)
+        # reference: the raw strains at X, D (computed against a zero reference), subtracted by
+        # the kernels so that the strains are exactly zero there
+        self._ref = np.zeros((ns, 8))
         self._ref = self._strain_array(X, self.D)
 
         # masses
