@@ -20,9 +20,13 @@ MLS construction (:func:`mls_matrix`), for each target point t with unit normal 
   tangent-plane coordinates is reproduced exactly (on a flat interface: every linear field); on a
   curved surface the error is second order in the spacing.
 
-Support radius: r_t = support * max(h_k, d_k), where k is the *nearest source of target t that
-passes the normal test*, h_k its local spacing (see :func:`local_spacing`) and d_k = |x_k - x_t|.
-The spacing of the nearest source is the documented choice (one k-d query, no second pass); the
+Support radius: r_t = support * max(hbar_t, d_t), where d_t is the distance from target t to its
+nearest source that passes the normal test and hbar_t the mean local spacing (see
+:func:`local_spacing`) of the admissible sources within 2 d_t, weighted by w(d_j / (2 d_t)) with the
+Wendland kernel below. Both are continuous functions of the positions: no tie between equidistant
+sources (the four corners of a quad seen from its centroid) can flip the radius by round-off, and
+a source at exactly 2 d_t contributes nothing whichever side it falls (the former rule, the
+spacing of *the* nearest source, switched between the corners' spacings by the last bit). The
 distance term only matters where the target sits in a hole of the source cloud larger than the
 local spacing, e.g. at the pole of a latitude-longitude grid, whose points crowd on small rings so
 that their k-nearest spacing is far below the ring gap. The radius enlargement below covers the
@@ -304,17 +308,10 @@ def mls_matrix(src_x, src_n, dst_x, dst_n, *, support=1.5, src_spacing=None, dst
     tree = cKDTree(src_x)
     t1, t2 = tangent_frames(dst_n)
 
-    # --- radius from the spacing of the nearest admissible (normal test) source --------------
-    kq = min(ns, 16)
-    _, nn = tree.query(dst_x, k=kq)
-    nn = nn.reshape(nd, kq)
-    okn = np.einsum("ij,ikj->ik", dst_n, src_n[nn]) >= cos_min
-    has = okn.any(axis=1)
-    nearest = np.where(has, nn[np.arange(nd), np.argmax(okn, axis=1)], -1)
-    for i in np.flatnonzero(~has):  # rare: full scan of the normal test for this target
-        nearest[i] = _nearest_admissible(i, src_x, src_n, dst_x[i], dst_n[i], cos_min)
-    d_near = np.linalg.norm(src_x[nearest] - dst_x, axis=1)
-    radius = support * np.maximum(h[nearest], d_near)
+    # --- radius from the spacing of the nearest admissible (normal test) sources -------------
+    d_near = _nearest_admissible_distance(tree, src_x, src_n, dst_x, dst_n, cos_min)
+    radius = support * np.maximum(_near_spacing(tree, src_x, src_n, h, dst_x, dst_n, d_near,
+                                                cos_min), d_near)
     if dst_spacing is not None:
         radius = np.maximum(radius, support * hd)
 
@@ -385,6 +382,36 @@ def mls_matrix(src_x, src_n, dst_x, dst_n, *, support=1.5, src_spacing=None, dst
     if return_info:
         return M, {"radius": radius, "level": level, "n_neighbours": n_nb, "cond": cond_t}
     return M
+
+
+def _nearest_admissible_distance(tree, src_x, src_n, dst_x, dst_n, cos_min):
+    """(n_dst,) distance (m) from each target to its nearest source passing the normal test."""
+    nd, ns = dst_x.shape[0], src_x.shape[0]
+    kq = min(ns, 16)
+    d, nn = tree.query(dst_x, k=kq)
+    d, nn = d.reshape(nd, kq), nn.reshape(nd, kq)
+    okn = np.einsum("ij,ikj->ik", dst_n, src_n[nn]) >= cos_min
+    d_near = np.min(np.where(okn, d, np.inf), axis=1)
+    for i in np.flatnonzero(~okn.any(axis=1)):  # rare: full scan of the normal test for this target
+        j = _nearest_admissible(i, src_x, src_n, dst_x[i], dst_n[i], cos_min)
+        d_near[i] = np.linalg.norm(src_x[j] - dst_x[i])
+    return d_near
+
+
+def _near_spacing(tree, src_x, src_n, h, dst_x, dst_n, d_near, cos_min):
+    """(n_dst,) hbar: the spacings h of the admissible sources within 2 d_near of each target,
+    averaged with the weights w(d_j / (2 d_near)) (module docstring); a source coincident with
+    the target (d_near = 0) gives its own spacing."""
+    nd = dst_x.shape[0]
+    rows, cols = _flatten_ball(tree.query_ball_point(dst_x, 2.0 * d_near, return_sorted=False))
+    ok = np.einsum("ij,ij->i", src_n[cols], dst_n[rows]) >= cos_min
+    rows, cols = rows[ok], cols[ok]
+    d = np.linalg.norm(src_x[cols] - dst_x[rows], axis=1)
+    scale = 2.0 * d_near[rows]
+    w = np.where(scale > 0.0, _wendland_c2(d / np.where(scale > 0.0, scale, 1.0)),
+                 (d == 0.0).astype(float))
+    wsum = np.bincount(rows, weights=w, minlength=nd)
+    return np.bincount(rows, weights=w * h[cols], minlength=nd) / wsum
 
 
 def _nearest_admissible(i, src_x, src_n, x, n, cos_min):
