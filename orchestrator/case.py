@@ -82,6 +82,7 @@ class Case:
     implicit: dict = field(default_factory=dict)
     check_stability: bool = True
     channels: str = "memory"     # fastest exchange channel used where an FMU offers it (see fmu.Unit)
+    step_timeout: float = 600.0  # s: longest doStep before the unit is abandoned (fmu.UnitTimeout)
     probes: list = field(default_factory=list)
     output_dir: Path = Path("results")
     every: int = 1
@@ -306,6 +307,7 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     channels = c.get("channels", str, "memory" if packed else "real",
                      check=lambda v: None if v in CHANNELS else
                      f"expected one of {', '.join(map(repr, CHANNELS))}, got {v!r}")
+    step_timeout = c.get("step_timeout", (int, float), Case.step_timeout, check=_positive)
     c.finish()
     tm = _Reader(path, "time", top.get("time", dict))
     start = tm.get("start", (int, float), 0.0)
@@ -351,6 +353,7 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     return Case(path=path, text=text, name=name, description=description, structure=structure,
                 fluid=fluid, dt=float(dt), start=float(start), end=float(end), order=order,
                 loads=loads, support=float(support), normal_cos_min=float(cosmin), scheme=scheme,
-                implicit=implicit, check_stability=check_stability, channels=channels, probes=probes,
+                implicit=implicit, check_stability=check_stability, channels=channels,
+                step_timeout=float(step_timeout), probes=probes,
                 output_dir=Path(output_dir) if output_dir else Path(odir), every=every,
                 plots=plots, fields=fields, snapshots=tuple(float(s) for s in snaps))

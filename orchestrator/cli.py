@@ -6,6 +6,7 @@ Exit codes: 0 success; 1 a unit failed during the run (results so far are saved)
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 DEFAULT_CASE = "paper_5_1_longitudinal"
@@ -34,6 +35,18 @@ def _parser():
 
 
 def main(argv=None) -> int:
+    code = _main(argv)
+    from .fmu import ABANDONED
+    if ABANDONED.is_set():
+        # a unit was abandoned inside a call (hung, or stopped): its thread may still run in the
+        # FMU, so the process ends without unloading it (results and summary are written)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _main(argv=None) -> int:
     args = _parser().parse_args(argv)
     from .case import CaseError
     from .fmu import UnitError

@@ -13,8 +13,10 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import queue
 import shutil
 import tempfile
+import threading
 import time
 import zipfile
 from dataclasses import dataclass
@@ -36,6 +38,68 @@ CHANNELS = ("memory", "packed", "real")
 
 class UnitError(RuntimeError):
     """A unit (FMU) failed or misbehaved; the message names the FMU and what happened."""
+
+
+class UnitTimeout(UnitError):
+    """A unit's call did not return within its time limit; the unit is abandoned (no further FMI
+    call is made on it: its worker thread may still be inside the call)."""
+
+
+#: set by a stop request (SIGINT/SIGTERM, see ``orchestrator.run``): a unit call under way is
+#: abandoned after STOP_GRACE seconds and KeyboardInterrupt raised in the master
+STOP = threading.Event()
+STOP_GRACE = 1.0
+#: True once a unit was abandoned inside a call: the process must end without unloading it
+ABANDONED = threading.Event()
+
+
+class _Worker:
+    """One daemon thread that makes a unit's long calls (instantiate, initialization, doStep) so
+    that the master can give up on a hung unit and still answer signals. A call's exception is
+    re-raised in the caller; the hand-over costs two thread switches per call."""
+
+    def __init__(self, name):
+        self._jobs = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name=f"undex-{name}", daemon=True)
+        self._thread.start()
+
+    def _loop(self):
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            fn, box, done = job
+            try:
+                box.append((True, fn()))
+            except BaseException as exc:     # re-raised in the caller
+                box.append((False, exc))
+            done.set()
+
+    def call(self, fn, timeout, what):
+        """fn() in the worker; UnitTimeout after ``timeout`` s (None: no limit), KeyboardInterrupt
+        STOP_GRACE s after a stop request."""
+        box, done = [], threading.Event()
+        self._jobs.put((fn, box, done))
+        start = time.monotonic()
+        stop_seen = None
+        while not done.wait(0.05 if stop_seen is not None else 0.25):
+            now = time.monotonic()
+            if STOP.is_set() and stop_seen is None:
+                stop_seen = now
+            if stop_seen is not None and now - stop_seen >= STOP_GRACE:
+                ABANDONED.set()
+                raise KeyboardInterrupt(f"{what} abandoned on a stop request")
+            if timeout is not None and now - start >= timeout:
+                ABANDONED.set()
+                raise UnitTimeout(f"{what} did not return within {timeout:g} s "
+                                  "([coupling] step_timeout)")
+        ok, value = box[0]
+        if ok:
+            return value
+        raise value
+
+    def close(self):
+        self._jobs.put(None)
 
 
 _LABEL = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
@@ -151,9 +215,13 @@ class Unit:
     Parameters are given by FMI name (vector parameters as ``name[k]``); lists expand to ``name[1..]``.
     """
 
-    def __init__(self, path, role: str, *, name: str | None = None, channels: str = "memory"):
+    def __init__(self, path, role: str, *, name: str | None = None, channels: str = "memory",
+                 step_timeout: float | None = None, init_timeout: float | None = None):
         """``channels``: the fastest kind of channel used where the FMU offers it, field by field:
-        "memory" (memory, else packed, else Real), "packed" (packed, else Real) or "real"."""
+        "memory" (memory, else packed, else Real), "packed" (packed, else Real) or "real".
+        ``step_timeout`` / ``init_timeout`` (s, None = no limit): longest doStep / instantiation
+        or initialization call; past it the unit is abandoned with UnitTimeout. These calls run in
+        a worker thread, so a stop request (``STOP``) ends the wait within STOP_GRACE s."""
         if channels not in CHANNELS:
             raise ValueError(f"channels: expected one of {', '.join(map(repr, CHANNELS))}, got {channels!r}")
         self.path = Path(path)
@@ -200,6 +268,9 @@ class Unit:
                 self._packed[f.name] = (ctypes.c_uint * 1)(pv.valueReference)
         self._groups: dict = {}
         self._text = (ctypes.c_char_p * 1)()
+        self.step_timeout, self.init_timeout = step_timeout, init_timeout
+        self._worker: _Worker | None = None
+        self._hung = False
 
     # --- life cycle ------------------------------------------------------------------------------------
     def instantiate(self, parameters: dict | None = None, start_time: float = 0.0) -> None:
@@ -220,19 +291,22 @@ class Unit:
         self._callbacks = cb
         # loggingOn=False: per-call debug logging doubles the cost of an exchange; pythonfmu FMUs
         # still report errors through the logger (verified), which is all the master needs
-        self._call("instantiate", lambda: self._fmu.instantiate(callbacks=cb, loggingOn=False))
+        self._call("instantiate", lambda: self._fmu.instantiate(callbacks=cb, loggingOn=False),
+                   timeout=self.init_timeout)
         # no debug categories: pythonfmu then still reports its own fatal messages (a Python
         # exception escaping a third-party slave), at no cost per call
         self._fmu.setDebugLogging(True, [])
         self._call("setupExperiment", lambda: self._fmu.setupExperiment(startTime=start_time))
-        self._call("enterInitializationMode", self._fmu.enterInitializationMode)
+        self._call("enterInitializationMode", self._fmu.enterInitializationMode,
+                   timeout=self.init_timeout)
         for name, value in (parameters or {}).items():
             self.set_parameter(name, value)
         self.time = start_time
 
     def initialize(self) -> None:
         """Leave initialization mode (inputs set so far are the initial inputs)."""
-        self._call("exitInitializationMode", self._fmu.exitInitializationMode)
+        self._call("exitInitializationMode", self._fmu.exitInitializationMode,
+                   timeout=self.init_timeout)
 
     def set_parameter(self, name: str, value) -> None:
         v = self.vars[name]
@@ -247,8 +321,9 @@ class Unit:
             self._fmu.setString(vr, [str(value)])
 
     def close(self) -> None:
-        if self._fmu is not None and getattr(self, "_fatal", False):
-            self._fmu = None          # after fmi2Fatal the FMI standard forbids terminate/free
+        if self._fmu is not None and (getattr(self, "_fatal", False) or self._hung):
+            self._fmu = None          # after fmi2Fatal the FMI standard forbids terminate/free;
+            #                           an abandoned unit may still be inside a call
         if self._fmu is not None:
             try:
                 self._fmu.terminate()
@@ -259,7 +334,10 @@ class Unit:
             except Exception:
                 pass
             self._fmu = None
-        if self._unzip is not None and not self._unzip[1]:
+        if self._worker is not None and not self._hung:
+            self._worker.close()
+        self._worker = None
+        if self._unzip is not None and not self._unzip[1] and not self._hung:
             shutil.rmtree(self._unzip[0], ignore_errors=True)
         self._unzip = None
 
@@ -352,7 +430,8 @@ class Unit:
 
     def do_step(self, t: float, dt: float) -> None:
         self._call(f"doStep(t={t:.9g}, dt={dt:.3g})",
-                   lambda: self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt))
+                   lambda: self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt),
+                   timeout=self.step_timeout)
         self.time = t + dt
 
     # --- state -------------------------------------------------------------------------------------
@@ -373,10 +452,23 @@ class Unit:
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
         self.messages.append(f"[{_LABEL[status] if status < 6 else status}] {text}")
 
-    def _call(self, what, fn):
+    def _call(self, what, fn, timeout=None, *, blocking=True):
+        """fn() with the unit's errors turned into UnitError naming the unit and the call; a
+        blocking call (instantiate, initialization, doStep) runs in the unit's worker thread with
+        ``timeout`` s at most (see :class:`_Worker`)."""
         n0 = len(self.messages)
         try:
-            return fn()
+            if not blocking:
+                return fn()
+            if self._worker is None:
+                self._worker = _Worker(self.name)
+            try:
+                return self._worker.call(fn, timeout, f"{self.label}: {what}")
+            except (UnitTimeout, KeyboardInterrupt):
+                self._hung = True
+                raise
+        except UnitTimeout:
+            raise
         except Exception as exc:
             if getattr(exc, "status", None) == 4:   # fmi2Fatal: no further FMI call is allowed
                 self._fatal = True

@@ -224,16 +224,6 @@ class Master:
         p_held = self.p_f if (self.order == "fluid_first" or self.implicit is not None) else p_old
         self.work_interface -= float(np.dot(p_held * self.Af, self.normal_displacement() - un_old))
         self.t = t + dt
-        # blame the unit that stepped first if its outputs are bad (its inputs were finite), else the
-        # other; check v too: a NaN only in v would surface a step later as a NaN pressure
-        fluid_ok = bool(np.all(np.isfinite(self.p_f)))
-        structure_ok = bool(np.all(np.isfinite(self.u_s)) and np.all(np.isfinite(self.v_s)))
-        if not (fluid_ok and structure_ok):
-            if self.order == "fluid_first":
-                bad = self.f.label if not fluid_ok else self.s.label
-            else:
-                bad = self.s.label if not structure_ok else self.f.label
-            raise UnitError(f"{bad}: non-finite outputs (NaN/inf) at t = {self.t:.9g} s")
 
     def force_balance(self) -> tuple[np.ndarray, np.ndarray]:
         """(total force from the fluid side, total load applied on the structure side), N."""

@@ -16,8 +16,10 @@ import interface.contract as contract_module
 from interface.check import check_fmu
 
 from .case import Case, CaseError
+from . import fmu as fmu_module
 from .fmu import Unit, UnitError, default_cache, file_digest
 from .master import Master
+from .monitor import DivergenceError, DivergenceMonitor
 from .results import ResultsWriter
 
 
@@ -147,6 +149,14 @@ class Probe:
     magnitude: bool
 
 
+def nearest_index(x, point, rtol=1e-9) -> int:
+    """Index of the point of ``x`` (n, 3) nearest ``point``; points whose distance is within
+    ``rtol`` of the smallest count as equally near and the lowest index wins, so that a probe
+    placed midway between mesh points (a structural tie) picks the same one on every machine."""
+    d = np.linalg.norm(np.asarray(x, float) - np.asarray(point, float), axis=1)
+    return int(np.flatnonzero(d <= d.min() * (1.0 + rtol) + 1e-300)[0])
+
+
 def _probes(case: Case, master: Master) -> list[Probe]:
     out = []
     for p in case.probes:
@@ -156,7 +166,7 @@ def _probes(case: Case, master: Master) -> list[Probe]:
                             f"{p.field!r} (it has: {', '.join(sorted(unit.fields))})")
         x = master.xs if p.unit == "structure" else master.xf
         n = master.ns if p.unit == "structure" else master.nf
-        i = int(np.argmin(np.sum((x - np.asarray(p.point)) ** 2, axis=1)))
+        i = nearest_index(x, p.point)
         vec = unit.fields[p.field].ndim == 2
         d = None
         if vec and p.component in "xyz":
@@ -184,7 +194,6 @@ def _probe_value(pr: Probe, master: Master) -> float:
     return float(a)
 
 
-ENERGY_S = ("E_kin", "E_int", "E_plastic", "W_ext")
 OPTIONAL_F = ("p_inc", "p_sca")
 
 
@@ -194,8 +203,10 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
     paths = paths or build_case(case, cache)
     t_build = time.perf_counter() - t_wall
     check_units(paths, cache=Path(cache) if cache else default_cache())
-    s = Unit(paths["structure"], "structure", name="structure", channels=case.channels)
-    f = Unit(paths["fluid"], "fluid", name="fluid", channels=case.channels)
+    s = Unit(paths["structure"], "structure", name="structure", channels=case.channels,
+             step_timeout=case.step_timeout)
+    f = Unit(paths["fluid"], "fluid", name="fluid", channels=case.channels,
+             step_timeout=case.step_timeout)
     ps = fmi_parameters(s, case.structure.parameters, f"{case.path}: [structure.parameters]")
     pf = fmi_parameters(f, case.fluid.parameters, f"{case.path}: [fluid.parameters]")
     implicit = None
@@ -216,13 +227,12 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
         master.setup(ps, pf, case.start)
         stability = explicit_stability(case, master)
         probes = _probes(case, master)
-        e_s = [e for e in ENERGY_S if s.has(e)]
-        e_f = ["W_fluid"] if f.has("W_fluid") else []
+        monitor = DivergenceMonitor(master)
         f_opt = [k for k in OPTIONAL_F if f.has(k)]
         series = {f"probes/{p.name}": () for p in probes}
         series.update({"balance/force_fluid": (3,), "balance/force_structure": (3,),
                        "energy/W_interface": ()})
-        series.update({f"energy/{e}": () for e in e_s + e_f})
+        series.update({f"energy/{k.split('/')[1]}": () for k in monitor.energies})
         if case.fields:
             series.update({"structure/u": (s.n, 3), "structure/v": (s.n, 3), "fluid/p": (f.n,)})
             series.update({f"fluid/{k}": (f.n,) for k in f_opt})
@@ -254,10 +264,8 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
             data["balance/force_fluid"] = Ff
             data["balance/force_structure"] = Fs
             data["energy/W_interface"] = master.work_interface
-            for e in e_s:
-                data[f"energy/{e}"] = s.get(e)[0]
-            for e in e_f:
-                data[f"energy/{e}"] = f.get(e)[0]
+            for key, value in monitor.energies.items():     # read by the monitor this step
+                data[f"energy/{key.split('/')[1]}"] = value
             if case.fields:
                 data["structure/u"] = master.u_s
                 data["structure/v"] = master.v_s
@@ -273,10 +281,11 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
         bar = _progress(n, case.name, progress)
         for step in range(1, n + 1):
             master.step(case.dt)
+            monitor.check(master, step, case.dt)   # DivergenceError: the bad step is not recorded
             done = step
             if step % case.every == 0 or step == n:
                 record()
-            if _STOP["requested"]:
+            if fmu_module.STOP.is_set():
                 raise KeyboardInterrupt
             if bar is not None:
                 bar.update(1)
@@ -284,8 +293,14 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
             bar.close()
     except KeyboardInterrupt:
         status, message = "interrupted", f"interrupted after {done} steps"
-        if writer is not None and recorded[0] < done and done % case.every == 0:
-            record()
+        hung = s._hung or f._hung
+        if hung:
+            message += " (a unit was abandoned inside a call; results up to the last recorded step)"
+        elif writer is not None and recorded[0] < done:
+            record()          # the last completed step, whatever [output] every says
+        raise
+    except DivergenceError as exc:
+        status, message = "diverged", str(exc)
         raise
     except UnitError as exc:
         status, message = "failed", str(exc)
@@ -382,18 +397,17 @@ def _summary(case, master, status, message, steps, t_wall, t_build, h5):
     return summ
 
 
-_STOP = {"requested": False}
-
-
 def install_stop_handlers():
-    """SIGINT/SIGTERM request a stop at the end of the current communication step.
+    """SIGINT/SIGTERM request a stop (``fmu.STOP``) at the end of the current communication step.
 
-    The signal must not interrupt Python code running inside an FMU call (it would surface as an FMU
-    error); the run loop raises KeyboardInterrupt at a safe point instead.
-    """
+    The units' long calls run in worker threads (``fmu.Unit``), so the handler runs at once even
+    while a unit steps; a step still under way ``fmu.STOP_GRACE`` s after the request is abandoned.
+    The handler never raises into a unit's code; a second signal raises KeyboardInterrupt in the
+    master (which then only waits, records and writes)."""
     def handler(signum, frame):
-        if _STOP["requested"]:       # a second Ctrl-C stops at once
+        if fmu_module.STOP.is_set():       # a second Ctrl-C stops at once
             raise KeyboardInterrupt
-        _STOP["requested"] = True
+        fmu_module.STOP.set()
+    fmu_module.STOP.clear()
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)

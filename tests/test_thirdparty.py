@@ -31,7 +31,7 @@ from fmpy.validation import validate_fmu
 from fmus.geometry.generators import plate
 from interface.check import check_fmu
 from orchestrator.case import load_case
-from orchestrator.fmu import UnitError
+from orchestrator.monitor import DivergenceError
 from orchestrator.results import completed_steps, open_results
 from orchestrator.run import ContractError, run_case
 from thirdparty.build import build_tp
@@ -196,13 +196,13 @@ def test_contract_violations_are_named(tp_dir, theirs, kind):
 NAN_STEP = 5   # the faulty step; the 4 steps before it complete
 
 
-def _assert_results_so_far(out_dir, bad_fmu):
+def _assert_results_so_far(out_dir, bad_fmu, status="failed"):
     with open_results(out_dir / "results.h5") as h:
         assert completed_steps(h) == NAN_STEP          # initial state + 4 completed steps
         np.testing.assert_allclose(h["time"][:], 1e-6 * np.arange(NAN_STEP), rtol=0, atol=1e-18)
         assert np.all(np.isfinite(h["structure/v"][:])) and np.all(np.isfinite(h["fluid/p"][:]))
     summary = json.loads((out_dir / "summary.json").read_text())
-    assert summary["status"] == "failed" and summary["steps"] == NAN_STEP - 1
+    assert summary["status"] == status and summary["steps"] == NAN_STEP - 1
     assert bad_fmu.name in summary["message"]
 
 
@@ -218,9 +218,10 @@ def test_nan_output_stops_the_run_naming_the_fmu(tp_dir, theirs, kind):
     pair = dict(theirs, **{role: bad})
     path = tp_dir / f"nan_{kind.replace(' ', '_')}.toml"
     path.write_text(case_text(pair["structure"], pair["fluid"], 1e-6, 1e-4))
-    with pytest.raises(UnitError, match=rf"{role} FMU {bad.name}.*non-finite outputs.*t = 5e-06 s"):
+    with pytest.raises(DivergenceError,
+                       match=rf"{role} FMU {bad.name}.*not finite.*at step 5 \(t = 5e-06 s\)"):
         run_case(load_case(path, output_dir=tp_dir / path.stem), progress=False)
-    _assert_results_so_far(tp_dir / path.stem, bad)
+    _assert_results_so_far(tp_dir / path.stem, bad, "diverged")
 
 
 # An exception inside a pythonfmu doStep returns fmi2Fatal. Freeing such an instance and running
@@ -230,6 +231,7 @@ _RUN = textwrap.dedent("""
     import json, sys
     from orchestrator.case import load_case
     from orchestrator.fmu import UnitError
+from orchestrator.monitor import DivergenceError
     from orchestrator.run import run_case
     try:
         run_case(load_case(sys.argv[1], output_dir=sys.argv[2]), progress=False)
@@ -266,7 +268,7 @@ def test_cli_exits_1_without_traceback(tp_dir, theirs, kind):
     assert out.returncode == 1, out.stdout + out.stderr
     assert "Traceback" not in out.stderr and f"structure FMU {bad.name}" in out.stderr
     assert "results written so far are kept" in out.stderr
-    _assert_results_so_far(tp_dir / path.stem, bad)
+    _assert_results_so_far(tp_dir / path.stem, bad, "failed" if kind == "raise" else "diverged")
 
 
 # --- the third-party units on their own ---------------------------------------------------------

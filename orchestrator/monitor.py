@@ -1,0 +1,111 @@
+"""Divergence detection: a run that blows up stops at its first bad communication step.
+
+After every step the master checks what it read from the units:
+
+* every output it reads (pressure, displacement, velocity, and the energies and work each unit
+  reports) must be finite;
+* the structure's mechanical energy E_kin + E_int + E_plastic must stay below ``energy_factor``
+  times the energy the incident wave has carried onto the wetted surface,
+  W_inc(t) = sum_j A_j int_0^t p_inc,j^2 dt / (rho c)   (J),
+  when the fluid exposes ``p_inc``, ``rho`` and ``c``. For a plane wave on a wall the bound holds
+  exactly with factor 1: the work per unit area is p v = (2 p_inc - rho c v) v <= p_inc^2 / (rho c)
+  (docs/coupling.md §divergence). Curvature, added mass and the wall's own motion move real
+  cases below it (the capped cylinder stores ~2 % of W_inc); the default factor 10 leaves room for
+  bodies that gather energy beyond their own area, while an unstable coupling, whose energy grows
+  geometrically, crosses it within a few steps of leaving the physical range.
+  Without those outputs the bound is ``energy_factor`` times the largest interface work the master
+  has accounted (catches energy created inside the structure, not by the coupling).
+
+A failed check raises :class:`DivergenceError` naming the step, the time, the unit and the quantity.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .fmu import UnitError
+
+ENERGY_S = ("E_kin", "E_int", "E_plastic", "W_ext")
+ENERGY_F = ("W_fluid",)
+STORED = ("E_kin", "E_int", "E_plastic")
+
+
+class DivergenceError(UnitError):
+    """The coupled run diverged; the message names the step, the time and the quantity."""
+
+
+class DivergenceMonitor:
+    """Per-step checks of a :class:`~orchestrator.master.Master` (module docstring).
+
+    ``energies`` holds the units' scalar energy outputs read by the last :meth:`check`
+    (``"structure/E_kin"``, ``"fluid/W_fluid"``, ...), for the recorder to reuse."""
+
+    def __init__(self, master, *, energy_factor: float = 10.0):
+        if not (math.isfinite(energy_factor) and energy_factor > 0):
+            raise ValueError(f"energy_factor: expected a finite number > 0, got {energy_factor!r}")
+        s, f = master.s, master.f
+        self.factor = float(energy_factor)
+        self.scalars = [(s, "structure", e) for e in ENERGY_S if s.has(e)] + \
+                       [(f, "fluid", e) for e in ENERGY_F if f.has(e)]
+        self.stored = [f"structure/{e}" for e in STORED if s.has(e)]
+        self.impedance = None
+        if f.has("p_inc") and f.has("rho") and f.has("c"):
+            rc = float(f.get("rho")[0] * f.get("c")[0])
+            if rc > 0 and math.isfinite(rc):
+                self.impedance = rc
+        self.W_inc = 0.0          # J, incident energy onto the wetted surface so far
+        self.work_max = 0.0       # J, largest |interface work| so far
+        self._q_prev = None       # sum_j A_j p_inc,j^2 at the step start
+        self.energies: dict[str, float] = {}
+        self.read()
+        if self.impedance is not None:
+            self._q_prev = self._incident_power(master)
+
+    def _incident_power(self, master) -> float:
+        p = master.f.get("p_inc")
+        return float(np.dot(master.Af, p * p))
+
+    def read(self) -> dict[str, float]:
+        """Read the units' scalar energies into ``energies`` (J)."""
+        self.energies = {f"{side}/{e}": float(unit.get(e)[0]) for unit, side, e in self.scalars}
+        return self.energies
+
+    def check(self, master, step: int, dt: float) -> None:
+        """Raise DivergenceError if the state after communication step ``step`` is bad."""
+        where = f"at step {step} (t = {master.t:.9g} s)"
+        first, second = ((master.f, master.s) if master.order == "fluid_first"
+                         or master.implicit is not None else (master.s, master.f))
+        # blame the unit that stepped first if its outputs are bad (its inputs were finite)
+        fields = {master.f: (("p", master.p_f),), master.s: (("u", master.u_s), ("v", master.v_s))}
+        for unit in (first, second):
+            for name, a in fields[unit]:
+                if not np.all(np.isfinite(a)):
+                    k = int(np.flatnonzero(~np.isfinite(a.reshape(len(a), -1)).any(axis=1))[0])
+                    raise DivergenceError(f"{unit.label}: output {name} is not finite (NaN/inf) "
+                                          f"{where}, first at point/element {k}")
+        for key, value in self.read().items():
+            if not math.isfinite(value):
+                unit = master.s if key.startswith("structure/") else master.f
+                raise DivergenceError(f"{unit.label}: output {key.split('/')[1]} is not finite "
+                                      f"({value}) {where}")
+        if not math.isfinite(master.work_interface):
+            raise DivergenceError(f"the interface work is not finite {where}")
+        self.work_max = max(self.work_max, abs(master.work_interface))
+        if self.impedance is not None:
+            q = self._incident_power(master)
+            self.W_inc += 0.5 * dt * (self._q_prev + q) / self.impedance
+            self._q_prev = q
+        if not self.stored:
+            return
+        stored = sum(self.energies[k] for k in self.stored)
+        if self.impedance is not None:
+            bound, what = self.W_inc, "the incident energy that has reached the wetted surface"
+        else:
+            bound, what = self.work_max, "the largest interface work so far"
+        if stored > self.factor * bound and stored > 0.0:
+            raise DivergenceError(
+                f"{master.s.label}: diverged {where}: its energy E_kin + E_int + E_plastic = "
+                f"{stored:.4g} J exceeds {self.factor:g} x {what} ({bound:.4g} J); the coupling "
+                "is probably beyond its stability limit (reduce [coupling] dt or use "
+                "scheme = \"implicit\")")
