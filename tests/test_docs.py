@@ -1,0 +1,97 @@
+"""The theory documents in docs/ cannot rot: their Python examples run, and every citation of a
+document (``docs/<file>.md §N``) in code, docs and data names a file and a section that exist.
+
+Each ```python block of docs/*.md runs in a fresh namespace (its own assertions are the checks;
+each block states the tolerance it uses and why). A block preceded by a line
+``<!-- no-test: REASON -->`` is skipped, and must give a reason.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+_BLOCK = re.compile(r"(?P<before>[^\n]*)\n```python\n(?P<code>.*?)\n```", re.S)
+_CITE = re.compile(r"docs/(?P<file>[\w-]+\.md)(?:\s*§\s*(?P<sec>\d+(?:\.\d+)?))?")
+# the notes that live outside the repository, spelt so that this file does not match itself
+_STALE = re.compile(r"reference/[\w-]+\.(?:md|txt)|(?<![\w/])(?:daa|sph_shell|fmi)" r"\.md")
+
+
+def _blocks():
+    out = []
+    for path in sorted(DOCS.glob("*.md")):
+        text = path.read_text(encoding="utf-8")
+        for k, m in enumerate(_BLOCK.finditer(text)):
+            line = text[:m.start("code")].count("\n")
+            out.append(pytest.param(path, line, m.group("before"), m.group("code"),
+                                    id=f"{path.name}:{line}"))
+    return out
+
+
+BLOCKS = _blocks()
+
+
+def test_every_document_has_a_runnable_example():
+    files = {p.name for p in DOCS.glob("*.md")} - {"README.md"}
+    assert files, "docs/ holds no documents"
+    with_code = {b.values[0].name for b in BLOCKS if "no-test" not in b.values[2]}
+    assert files <= with_code, f"documents without a tested python example: {sorted(files - with_code)}"
+
+
+@pytest.mark.parametrize("path, line, before, code", BLOCKS)
+def test_example_runs(path, line, before, code, tmp_path, monkeypatch):
+    if "no-test" in before:
+        reason = before.split("no-test", 1)[1].strip(" :-<>!")
+        assert reason, f"{path.name}:{line}: a <!-- no-test --> block must say why"
+        pytest.skip(reason)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("UNDEX_CACHE", str(tmp_path / "cache"))
+    script = tmp_path / f"{path.stem}_{line}.py"            # a real file: tracebacks show the line
+    script.write_text("\n" * line + code, encoding="utf-8")
+    exec(compile(script.read_text(encoding="utf-8"), str(script), "exec"), {"__name__": "__docs__"})
+
+
+def _sections(doc: Path) -> set[str]:
+    """Section numbers of a document's headings ``## 3. Title`` / ``### 3.2 Title``."""
+    return {m.group(1) for m in re.finditer(r"^#{2,4}\s+(\d+(?:\.\d+)?)\.?\s", doc.read_text(encoding="utf-8"),
+                                             re.M)}
+
+
+def _sources():
+    skip = {Path(__file__).resolve()}
+    for pattern in ("*.py", "*.md", "*.json", "*.toml"):
+        for p in ROOT.rglob(pattern):
+            if ".git" in p.parts or p.resolve() in skip or "results" in p.parts:
+                continue
+            yield p
+
+
+def test_citations_name_existing_documents_and_sections():
+    bad = []
+    n = 0
+    for p in _sources():
+        text = p.read_text(encoding="utf-8", errors="replace")
+        for m in _CITE.finditer(text):
+            n += 1
+            doc = DOCS / m.group("file")
+            where = f"{p.relative_to(ROOT)}:{text[:m.start()].count(chr(10)) + 1}"
+            if not doc.exists():
+                bad.append(f"{where}: {m.group(0)} (no such file)")
+            elif m.group("sec") and m.group("sec") not in _sections(doc):
+                bad.append(f"{where}: {m.group(0)} (no section {m.group('sec')} in {doc.name})")
+    assert n > 10, "expected the code to cite docs/ (found almost no citations)"
+    assert not bad, "citations of missing documents or sections:\n" + "\n".join(bad)
+
+
+def test_no_citation_of_notes_outside_the_repository():
+    bad = []
+    for p in _sources():
+        text = p.read_text(encoding="utf-8", errors="replace")
+        for m in _STALE.finditer(text):
+            if p.parent == DOCS and not m.group(0).startswith("reference/"):
+                continue                      # docs/ links its own files by their bare names
+            bad.append(f"{p.relative_to(ROOT)}:{text[:m.start()].count(chr(10)) + 1}: {m.group(0)}")
+    assert not bad, "citations of files the repository lacks:\n" + "\n".join(bad)
