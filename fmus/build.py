@@ -2,7 +2,7 @@
 
 An FMU is built from: the unit's thin slave script, the solver packages it needs (copied under a
 private package named after the FMU, so that two of our FMUs loaded in one process never share
-modules — reference/fmi.md §2), ``slavebase.py``, a copy of the contract, and the mesh and unit
+modules — docs/fmi.md §1), ``slavebase.py``, a copy of the contract, and the mesh and unit
 configuration baked into ``resources/``. The build is keyed by a digest of all of these; an FMU whose
 inputs are unchanged is reused from the cache folder.
 """

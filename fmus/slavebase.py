@@ -2,16 +2,21 @@
 
 Every Real variable of a slave lives in ``self.store`` at index == its value reference, so the FMI
 ``get_real``/``set_real`` calls are one numpy fancy-index each (they must return Python lists, see
-reference/fmi.md §1). A field such as ``u[i,k]`` is a (n, 3) *view* into the store, so the unit reads
+docs/fmi.md §2). A field such as ``u[i,k]`` is a (n, 3) *view* into the store, so the unit reads
 its inputs and writes its outputs without copies. Integer count variables get value references after
 all Reals.
 
-A unit subclass provides:
+A unit subclass provides (docs/fmi.md §2):
   * ``role`` ("structure" | "fluid"), ``optional_fields`` (contract fields beyond the required ones),
   * ``parameters``: tuple of :class:`Param` (FMI parameters, causality parameter, variability fixed),
-  * ``geometry(mesh, config) -> dict`` of the constant fields (x0/n0/area or xc/nc/area ...),
-  * ``make_solver(mesh, config, params)``, ``start()``, ``advance(t, dt)`` and ``solver_state``
-    accessors (see the units).
+  * ``outputs``: {output field: solver attribute} copied by ``publish()`` after every step,
+  * ``make_solver()`` -> the initialized solver, built from ``self.mesh``, ``self.config`` and
+    ``self.param(name)`` / ``self.vector_param(name)``; the solver offers ``get_state()`` and
+    ``set_state()`` (rollback) and the role's step (fluids ``step_normal(t, dt, un, vn)``,
+    structures ``step(t, dt, pressure=, forces=)``);
+  * optionally overridden: ``field_defaults``, ``geometry()`` -> dict of the constant fields (default:
+    x0/n0/area of the mesh nodes or xc/nc/area of its cells), ``n_items()``, ``advance(t, dt)``,
+    ``publish()``.
 
 Heavy work happens in ``exit_initialization_mode`` (pythonfmu instantiates the class once at build
 time to write the XML, and the module top level runs at every instantiation).
@@ -129,7 +134,7 @@ class UnitSlave(Fmi2Slave):
         # The Real variables (value reference = store index, the first len(_defs) references) are
         # served by get_real/set_real from the store; their pythonfmu objects are needed only for the
         # model description, so they are created in to_xml (build time), not at every instantiation
-        # (~0.5 s per 37,000 variables). The other variables follow at their final references.
+        # (one Python object per variable). The other variables follow at their final references.
         vr = len(self._defs)
         for prm in self.parameters:
             if prm.kind == "Real":

@@ -320,7 +320,7 @@ def explicit_stability(case: Case, master: Master) -> dict:
     """Estimate of the explicit-staggering limit from the units' exposed parameters.
 
     The velocity-form fluids feed back the radiation dashpot rho*c*v with a one-step lag; on a
-    structure of mass per area m that is stable only for a = rho*c*dt/m < 2 (reference/daa.md §4.2;
+    structure of mass per area m that is stable only for a = rho*c*dt/m < 2 (docs/coupling.md §3;
     the Taylor-plate amplification factor is |1 - a| for the lagged dashpot). Refuses (explicit,
     a >= 2) or warns (a >= 1), suggesting implicit coupling.
     """

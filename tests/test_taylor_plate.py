@@ -1,6 +1,6 @@
 """Taylor's air-backed plate: rigid_body + plane_wave FMUs co-simulated by the master.
 
-Closed form (Taylor 1941; reference/daa.md §8): m dv/dt = 2 P0 e^{-t/θ} - ρc v,
+Closed form (Taylor 1941; docs/coupling.md §3): m dv/dt = 2 P0 e^{-t/θ} - ρc v,
     v(t) = 2 P0 θ / (m (β-1)) (e^{-t/θ} - e^{-βt/θ}),  β = ρcθ/m,
     peak v* = (2 P0/ρc) β^{-1/(β-1)} at t* = θ ln β/(β-1).
 

@@ -3,7 +3,7 @@
 The third-party FMUs (raw pythonfmu, nothing imported from our packages, their own variable layout):
 ``tp_fluid.py`` a plane-wave fluid, ``tp_structure.py`` an independent spring-mass per wet point.
 
-Taylor plate (reference/daa.md §8), beta = rho c theta / m = 10, plate 1 m x 1 m, 16 points / 9
+Taylor plate (docs/coupling.md §3), beta = rho c theta / m = 10, plate 1 m x 1 m, 16 points / 9
 elements, dt = t*/250 (t* = peak time). Measured, against ours+ours at the same dt:
   * their fluid reproduces ours bit for bit (same discrete statement: p at t+dt from the velocity
     received before the step): max |dv| = max |dp| = 0.0 -> tolerance 1e-12 (round-off).

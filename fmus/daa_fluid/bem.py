@@ -1,7 +1,7 @@
 """Constant-panel collocation BEM for the exterior Laplace problem: G, H, L = H^-1 G and M_f.
 
 One boundary element = one mesh cell, collocation at the cell centroid x_i, normals n into the fluid
-(daa.md 1-2). With the kernel 1/r:
+(docs/bem.md §2). With the kernel 1/r:
 
     G_ij = int_{S_j} dS_y / |x_i - y|                                  [m]
     H_ij = 2 pi delta_ij - int_{S_j} d/dn_y (1/|x_i - y|) dS_y
@@ -185,7 +185,7 @@ class BEMResult:
 
 
 def added_mass_operator(mesh, *, check=True, **quad):
-    """Assemble G, H; L = H^-1 G by one LU; S = 1/2 (A L + (A L)^T) (symmetrized, daa.md 2);
+    """Assemble G, H; L = H^-1 G by one LU; S = 1/2 (A L + (A L)^T) (symmetrized, docs/bem.md §4);
     eigen-decomposition of S relative to A. Raises ValueError for a wrongly oriented surface
     (sum_j H_ij far from 4 pi, non-positive eigenvalues of L, or non-positive rigid-body added masses).
 

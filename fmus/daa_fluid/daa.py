@@ -1,6 +1,6 @@
 """DAA fluid unit: scattered pressure on a closed wet surface by a doubly asymptotic approximation.
 
-Conventions (daa.md 1): SI, global frame, normals n into the fluid, pressure positive in compression,
+Conventions (docs/conventions.md, docs/daa.md §1): SI, global frame, normals n into the fluid, pressure positive in compression,
 v_n = v.n > 0 when the wall moves into the fluid, force on the structure f = -p A n.
 u_s = v_n - u_i is the scattered normal velocity (u_i = u_inc.n, incident field alone), xi_s = int u_s dt
 the scattered normal displacement (= u.n - int u_i dt for a structure starting from rest at u = 0).
@@ -9,7 +9,7 @@ Operators (bem.py): L_s = A^-1 S, S = 1/2 (A L + (A L)^T), L = H^-1 G; A-orthono
 S Phi = A Phi Lam, so a physical vector w has modal coordinates w^ = Phi^T A w and w = Phi w^.
 K = diag(kappa_i), the panel mean curvature (curvature.py).
 
-Orders (matrix forms of daa.md 3.1, with the velocity/"integrated" forms of daa.md 4.1 that are
+Orders (matrix forms of docs/daa.md §2, with the velocity/"integrated" forms of docs/daa.md §4.1 that are
 actually integrated; none needs the structure's acceleration):
 
 * "pwa"  plane-wave approximation          p_s = rho c u_s.
@@ -18,7 +18,7 @@ actually integrated; none needs the structure's acceleration):
          staggered coupling only when the added mass is below the structural mass).
 * "daa1" L dp_s/dt + c p_s = rho c L du_s/dt (Geers 1971). Velocity form p_s = rho c u_s + psi,
          L psi' + c psi = -rho c^2 u_s; modal: lam_k psi^_k' + c psi^_k = -rho c^2 u^_k.
-* "daa2" the seed paper's eq. 20 read dimensionally consistently (daa.md 3.3):
+* "daa2" the seed paper's eq. 20 read dimensionally consistently (docs/daa.md §2.4):
          L p_s'' + c p_s' + c^2 L^-1 p_s = rho c (L u_s'' + c u_s'). Velocity form p_s = rho c u_s + psi,
          psi'' + c L^-1 psi' + c^2 L^-2 psi = -rho c^3 L^-2 u_s  (modal damped oscillators, zeta = 1/2).
          No curvature term (its modal early-time series lacks the -1/sigma term).

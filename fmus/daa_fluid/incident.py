@@ -3,7 +3,7 @@
 Conventions: SI units, global Cartesian frame, pressure positive in compression, time t in s.
 The incident field is the free-field wave *as if no body were present*.
 
-Geometry (seed paper eqs. 15-17, daa.md 5.2):
+Geometry (seed paper eqs. 15-17, docs/daa.md §5.2):
 
 * plane front, unit propagation direction e, standoff point x0 where the front arrives at t0:
   arrival t_a(x) = t0 + e.(x - x0)/c (the paper's eq. 17 with e = (x0 - xs)/|x0 - xs|, the signed
@@ -45,7 +45,7 @@ def load_explosives() -> dict:
 
 
 def similitude(explosive: str, W: float, R):
-    """Similitude laws (daa.md 5.1) for charge mass W [kg] at distance R [m] (scalar or array).
+    """Similitude laws (docs/daa.md §5.1) for charge mass W [kg] at distance R [m] (scalar or array).
 
     Returns a dict with ``P_m`` [Pa], ``theta`` [s], ``I`` [Pa s], ``E`` [J/m2], arrays shaped like R.
     """

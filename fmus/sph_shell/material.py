@@ -5,7 +5,7 @@ Units SI. All strains and stresses are components in the *local orthonormal fram
 **engineering shear** for strains (``[e11, e22, 2 e12]``, curvatures ``[k11, k22, 2 k12]``, transverse shear
 ``[2 e13, 2 e23]``) and tensor shear for stresses/resultants (``[S11, S22, S12]``).  Strain measure:
 Green–Lagrange; stress: 2nd Piola–Kirchhoff (small strain, large rotation: additive split
-``E = E_e + E_p`` on the Green–Lagrange strain, variant A of ``reference/sph_shell.md`` §4.4).
+``E = E_e + E_p`` on the Green–Lagrange strain, docs/shell.md §6).
 The in-plane strain at height ``z`` along the director (m, from the mid-surface) is
 ``eps_m + z * kappa``; resultants per unit reference length are
 

@@ -23,7 +23,7 @@ from .mls import mls_operators, tangent_frames
 from .rotation import quaternion_matrices
 from .supports import build_projectors
 
-#: target rotary-inertia ratio J/m = AUTO_J * h² for rotary_scaling="auto" (sph_shell.md §6.3:
+#: target rotary-inertia ratio J/m = AUTO_J * h² for rotary_scaling="auto" (docs/shell.md §9:
 #: 0.083–0.125 h² keeps the bending error < 1 % at 16 particles per wavelength).
 AUTO_J = 0.1
 

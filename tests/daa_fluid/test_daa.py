@@ -12,7 +12,7 @@ from fmus.geometry.generators import sphere
 RHO, C, P0 = 1000.0, 1500.0, 1.0e6
 A_S = 1.0                                           # sphere radius, m
 NU = 2                                              # n + 1 for the force-carrying mode n = 1
-# modal transfer functions p_1/(rho c u_1) in sigma = s a/c (daa.md 3.2), numerator, denominator
+# modal transfer functions p_1/(rho c u_1) in sigma = s a/c (docs/daa.md §3.2), numerator, denominator
 MODAL = {
     "exact": ([1, 1, 0], [1, 2, 2]),
     "pwa": ([1], [1]),
@@ -36,7 +36,7 @@ def modal_force(order, tau):
 
 
 def test_modal_exact_reduces_to_closed_form():
-    # the exact n = 1 impedance must give F = 4 pi a^2 P0 e^-tau sin tau (daa.md 8.2); lsim on a 1e-3
+    # the exact n = 1 impedance must give F = 4 pi a^2 P0 e^-tau sin tau (docs/daa.md §7); lsim on a 1e-3
     # grid reproduces it to 3e-8 (measured)
     tau = np.linspace(0, 8, 8001)
     np.testing.assert_allclose(modal_force("exact", tau), np.exp(-tau) * np.sin(tau), atol=1e-6)
@@ -72,7 +72,7 @@ def test_fixed_rigid_sphere_step_wave(sphere600, order):
 
     Measured (600 quads, dt = 10 us = 0.015 a/c): peak vs modal -0.44 % (pwa), +0.76 % (daa1),
     +0.37 % (daa2), +0.49 % (daa2c); the modal peaks are 0.4167, 0.2988, 0.3390, 0.3143 against the exact
-    0.3224 (daa.md 8 lists the same). Max deviation over tau <= 4 is 0.019-0.020 (the front sweeping the
+    0.3224 (docs/daa.md §7 lists the same). Max deviation over tau <= 4 is 0.019-0.020 (the front sweeping the
     discrete panels), bounded here at 0.03."""
     mesh, op = sphere600
     T, F = run_fixed(mesh, op, order, 10e-6, 4.0)

@@ -47,7 +47,7 @@ def test_free_sphere_long_run_no_growth(small_sphere, order, dt):
     scattered pressure must decay (late max < 5 % of the early max; measured <= 5.1e-3 (pwa at 0.1 us,
     the slowest decay), <= 6e-6 for the other orders)
     and the velocity stay finite and bounded by P0/(rho c). Dashpot number 3 rho c dt/(rho_s a) <= 1.43
-    (< 2, the staggered explicit limit of daa.md 4.2); VMA's lagged added-mass ratio is 0.064 (< 1)."""
+    (< 2, the staggered explicit limit of docs/coupling.md §3); VMA's lagged added-mass ratio is 0.064 (< 1)."""
     mesh, op = small_sphere
     a = 0.02
     wave = IncidentWave.step([1.0, 0, 0], [-a, 0, 0], P0, c=C, rho=RHO)
@@ -197,7 +197,7 @@ def test_rollback_is_bit_identical():
 def test_cavitation_floor_and_flags():
     """Rarefaction pulse -2e5 Pa on a sphere at 5 m depth (PWA doubles it on the lit face to -4e5):
     the total gauge pressure is floored at p_v - p_atm - rho g d = -146,075 Pa where it would go below,
-    and flagged there (floor from daa.md 5.3; exact arithmetic)."""
+    and flagged there (floor from docs/daa.md §6; exact arithmetic)."""
     mesh = sphere(0.5, 96, kind="quad")
     wave = IncidentWave.table([0.0, 1e-3], [-2e5, -2e5], direction=[1.0, 0, 0], standoff_point=[-0.5, 0, 0],
                               c=C, rho=RHO)
@@ -272,7 +272,7 @@ def test_substeps_equal_smaller_communication_steps(order):
 
 @pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2c"])
 def test_early_time_doubling_sign_convention(order):
-    """Just after the front reaches a panel of a fixed body, p = p_i (1 - e.n) (daa.md 1: doubling on
+    """Just after the front reaches a panel of a fixed body, p = p_i (1 - e.n) (docs/daa.md §1: doubling on
     a lit face at normal incidence, zero on a face the wave leaves): u_s = -u_i = -(p_i/rho c) e.n and
     p_s = rho c u_s. The DAA states add O(c dt/lam_min) ~ 1e-4 at dt = 10 ns on this mesh, and O(c dt kappa)
     for daa2c; tolerance 1e-3."""

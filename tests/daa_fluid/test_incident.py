@@ -50,7 +50,7 @@ def test_similitude_constants_are_mutually_consistent(explosive):
 
 
 def test_similitude_check_case_and_formula():
-    # daa.md 5.1 check: 27.2 kg HBX-1 at 7.62 m -> P_m = 18.5 MPa, theta = 0.348 ms, I = 9.86 kPa s,
+    # docs/daa.md §5.1 check: 27.2 kg HBX-1 at 7.62 m -> P_m = 18.5 MPa, theta = 0.348 ms, I = 9.86 kPa s,
     # quoted to 3 digits, so 0.3 % covers the rounding.
     s = similitude("HBX-1", 27.2, 7.62)
     assert s["P_m"] == pytest.approx(18.5e6, rel=3e-3)
@@ -81,7 +81,7 @@ def test_from_charge_spherical_uses_similitude_at_each_point():
 
 def test_spherical_afterflow_momentum_and_gating():
     # u must satisfy linear momentum rho du/dt = -dp/dr for the acoustic spherical wave, and vanish
-    # exactly before arrival (no spurious pre-arrival afterflow, cf. daa.md 6 observation 1).
+    # exactly before arrival (no spurious pre-arrival afterflow, docs/daa.md §5.3).
     xc = np.array([0.0, 0.0, -5.0])
     w = IncidentWave.spherical(xc, [3.0, 0, -5.0], P0=1.0e6, theta=2.0e-4, c=C, rho=RHO)
     x = np.array([[4.0, 1.0, -3.0]])

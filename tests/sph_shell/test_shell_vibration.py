@@ -6,7 +6,7 @@ import pytest
 
 from shell_cases import plate_lambda11, ring_frequency, sphere_breathing
 
-# Mindlin lambda11 of the hard-SS square plate, t/a = 0.01, nu = 0.3, kappa = 5/6 (sph_shell.md §8.1)
+# Mindlin lambda11 of the hard-SS square plate, t/a = 0.01, nu = 0.3, kappa = 5/6 (docs/shell.md §13)
 LAMBDA11_MINDLIN = 19.732
 
 
