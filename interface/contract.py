@@ -17,7 +17,8 @@ Conventions (both roles)
 * Geometry is exposed as outputs of variability ``constant`` (readable right after instantiation).
 * Packed channels (1.2, optional): a String variable ``packed.<field>`` carries a whole continuous
   field in one FMI call (see :func:`pack`); FMI 2.0 has no array or binary type, and a per-scalar
-  transfer costs ~50–150 ns a value in pythonfmu, ~10 ns packed.
+  transfer through pythonfmu costs several times more per value than a packed one
+  (``tests/benchmarks/bench_exchange.py`` prints the figures).
 * Memory channels (1.3, optional, for hosts that load the FMU into their own process): three Integer
   variables ``memory.<field>.base.lo``/``.base.hi``/``.size`` give the address and byte size of a
   float64 buffer holding the whole field (OSMP's binary-variable convention, see

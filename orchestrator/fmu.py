@@ -58,7 +58,7 @@ class ModelInfo:
     """The parts of a co-simulation modelDescription.xml the master uses.
 
     Read directly with lxml: fmpy's ``read_model_description`` builds a full object per variable,
-    ~1 s for the 37,000 variables of the paper-mesh fluid FMU; this takes ~0.25 s."""
+    which is several times slower on the tens of thousands of variables of a mesh-sized FMU."""
 
     modelName: str
     guid: str

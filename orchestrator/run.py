@@ -91,7 +91,7 @@ def check_units(paths: dict[str, Path], cache=None) -> None:
     """Check every FMU against its role; raise ContractError listing all violations.
 
     A pass is remembered in ``cache``/checked under a digest of the FMU file, the role and the
-    checker's own sources, so an unchanged FMU is not parsed twice (~1 s per 25,000 variables)."""
+    checker's own sources, so an unchanged FMU is not parsed twice (parsing grows with the variables)."""
     memo = Path(cache) / "checked" if cache else None
     problems = []
     for role, p in paths.items():

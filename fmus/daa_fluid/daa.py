@@ -49,7 +49,7 @@ four (two midpoint projections, the cached B-flow matrix Q, the output), vma two
 not the structure input changed. Precision: the projections and the output are updated incrementally
 with single-precision mat-vecs of the changes (exact double ones every 50 steps) and Q is applied as
 I - D with the small D in single precision, so each costs half a double mat-vec (memory traffic); the
-error is ~1e-7 of the per-step changes (daa2c step: 1.1x two double mat-vecs at 1,944 panels). On a
+error is ~1e-7 of the per-step changes (docs/daa.md §4.5). On a
 body where most panels share one curvature D is applied as d0 I plus the rows of the other panels
 (``_apply_B``), which is cheaper still.
 """

@@ -26,11 +26,10 @@ _PAR = dict(cache=True, parallel=True, fastmath=False)
 _CSR = "Tuple((int32[::1], int32[::1], float64[::1]))"
 
 #: below this many particles ``SPHShell.step`` runs the kernels on one thread: a sub-step is
-#: then too short (< ~1 ms) for the fork-join of the threads to pay reliably.  Measured: on a
-#: machine busy with other processes two threads are up to 7x slower than one at 529
-#: particles; alternating with OpenBLAS on 2 threads (the fluid's dense products, as in the
-#: coupled run) a step of the 1,986-particle cylinder takes 11 ms on two threads against
-#: 2.7 ms on one (both threads' pools spin-wait while the other runs)
+#: then too short for the fork-join of the threads to pay reliably, above all on a machine busy
+#: with other processes or when the threads alternate with the fluid's OpenBLAS threads in a
+#: coupled run (both pools spin-wait while the other runs); ``tests/benchmarks/bench_shell.py``
+#: and ``bench_cylinder.py`` measure it
 PARALLEL_MIN_PARTICLES = 2000
 
 

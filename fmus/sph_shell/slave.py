@@ -13,8 +13,8 @@ import numpy as np
 
 # In a co-simulation the shell's kernel threads alternate with the other unit's (the fluid's
 # OpenBLAS threads): idle OpenMP threads must sleep, not spin, or each side steals the other's cores
-# (capped cylinder, 4,466 particles, coupled in-process: shell 12.2-12.7 ms/step spinning, 5.1-6.2
-# passive). Set before numba's OpenMP layer starts; a value the user set wins.
+# (tests/benchmarks/bench_cylinder.py shows the difference). Set before numba's OpenMP layer starts;
+# a value the user set wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 _pkg = __name__ + "_pkg"
