@@ -47,7 +47,7 @@ def test_cantilever_end_moment_full_circle():
         energy ~1e3 J (> the strain energy 164 J) without settling (24 x 2, 4e5 steps).
     Measured (48 x 4, |err|/|u|, -u and w errors in % of L): 0.25: 0.24 % (-0.12, -0.13);
     0.5: 0.15 % (-0.05, -0.17); 0.75: 0.53 % (-0.29, -0.58); 1.0: 1.12 % (-1.12, +0.03);
-    24 x 2 at 0.75: 2.1 % (-1.34, -2.21), i.e. second-order convergence. Runs ~20 s."""
+    24 x 2 at 0.75: 2.1 % (-1.34, -2.21), i.e. second-order convergence."""
     sh, m, tip = cantilever_strip(48, 4)
     Mmax = 2 * np.pi * 100 / 12
     zero = np.zeros((sh.n, 3))

@@ -23,7 +23,7 @@ def test_force_driven_tube_follows_uniaxial_hardening_curve():
     Measured |S - curve| <= 4.8e-4 sigma_y (ramp 250 / 1000 / 4000 sub-steps: max 4.8e-4 /
     4.8e-4 / 4.8e-4 — ramp-rate independent; KE tol 1e-13 changes nothing); faceting: 8-gon
     R 15.9 mm: 1.1e-2 sigma_y, 16-gon: 4.8e-4, 32-gon R 63.7 mm: 5.0e-4. Bound 2e-3 sigma_y.
-    Plastic strain uniform to 2e-4 (ptp) at mid-length. Runs ~15 s. (A flat strip was rejected:
+    Plastic strain uniform to 2e-4 (ptp) at mid-length. (A flat strip was rejected:
     its free lateral edges are not integration-consistent, 3.7 % spurious edge forces under
     uniform stress, 25 % strain non-uniformity.)"""
     H, t, L, nc, na = 2e9, 1e-4, 0.1, 16, 8

@@ -40,7 +40,7 @@ def test_pinched_hemisphere_by_dynamic_relaxation():
     (support 3.0 without stabilization: 8, 16 -> -41, -2.1 %, but near-zero-energy short waves.)
     DR at 16 x 16 measured: +x 0.08952 (-3.74 %), -y 0.08888 (-4.43 %; the -y point is the
     tighter one), within 0.05 % of the direct solve of the same model (bound 0.2 %).
-    Tolerance 5 % (the issue's). Runs ~22 s (51,000 sub-steps, omega_max/omega_1 = 6,300)."""
+    Tolerance 5 % (the issue's). 51,000 sub-steps (omega_max/omega_1 = 6,300)."""
     sh, f, (a, b) = pinched_hemisphere(16, shear_stabilization=0.1)
     scale = 1e-3
     static_solve(sh, forces=scale * f, n_steps=80000, tol=1e-6)
