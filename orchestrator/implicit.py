@@ -18,7 +18,7 @@ velocity are each scaled by their norm at the first iteration (so neither domina
 
 Convergence (relative, per data, preCICE semantics): |r| <= tol_motion |X~| for the motion and
 |p_k - p_{k-1}| <= tol_pressure |p_k| for the fluid pressure (both hold trivially when the data are
-zero).
+zero). Theory: docs/coupling.md §4.
 """
 from __future__ import annotations
 

@@ -54,6 +54,7 @@ degenerate the row falls back to a constant basis (Shepard weights, exact for co
 if no admissible source lies inside the largest radius, to the nearest source passing the normal
 test; both fallbacks emit a ``UserWarning`` and are reported per target by ``return_info``. When
 no source passes the normal test at all, a ``ValueError`` names the target index and position.
+Theory and examples: docs/mapping.md.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ One communication step [t, t+dt], ``order="fluid_first"`` (the paper's):
 motion at t+dt.
 
 Exchanges use preallocated buffers: one FMI call per field and direction per step, or one for all
-of a unit's fields with memory channels (contract 1.3).
+of a unit's fields with memory channels (contract 1.3). Stability limit: docs/coupling.md §3.
 """
 from __future__ import annotations
 

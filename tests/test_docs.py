@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 _BLOCK = re.compile(r"(?P<before>[^\n]*)\n```python\n(?P<code>.*?)\n```", re.S)
 _CITE = re.compile(r"docs/(?P<file>[\w-]+\.md)(?:\s*§\s*(?P<sec>\d+(?:\.\d+)?))?")
+_LINK = re.compile(r"\[(?P<file>[\w-]+\.md)(?:\s*§\s*(?P<sec>\d+(?:\.\d+)?))?\]")
 # the notes that live outside the repository, spelt so that this file does not match itself
 _STALE = re.compile(r"reference/[\w-]+\.(?:md|txt)|(?<![\w/])(?:daa|sph_shell|fmi)" r"\.md")
 
@@ -74,7 +75,10 @@ def test_citations_name_existing_documents_and_sections():
     n = 0
     for p in _sources():
         text = p.read_text(encoding="utf-8", errors="replace")
-        for m in _CITE.finditer(text):
+        cites = list(_CITE.finditer(text))
+        if p.parent == DOCS:                      # docs/ links its own pages: [shell.md §4](shell.md)
+            cites += list(_LINK.finditer(text))
+        for m in cites:
             n += 1
             doc = DOCS / m.group("file")
             where = f"{p.relative_to(ROOT)}:{text[:m.start()].count(chr(10)) + 1}"

@@ -6,6 +6,7 @@ Units SI; global Cartesian frame; unit directors/normals point from the structur
 f = -p A n on the current configuration.  Strains: Green–Lagrange membrane [e11, e22, 2e12],
 bending [k11, k22, 2k12] and transverse shear [2e13, 2e23] in the reference tangent frame of each
 stress point, the discrete reference values subtracted (a curved shell starts at exactly zero).
+Theory: docs/shell.md.
 """
 import copy
 import math
