@@ -62,12 +62,14 @@ def _sections(doc: Path) -> set[str]:
 
 
 def _sources():
+    """The project's own files (not a virtual environment or build folder inside the clone)."""
     skip = {Path(__file__).resolve()}
-    for pattern in ("*.py", "*.md", "*.json", "*.toml"):
-        for p in ROOT.rglob(pattern):
-            if ".git" in p.parts or p.resolve() in skip or "results" in p.parts:
-                continue
-            yield p
+    yield from (p for p in (ROOT / "README.md", ROOT / "pyproject.toml") if p.exists())
+    for folder in ("fmus", "orchestrator", "interface", "tests", "docs"):
+        for pattern in ("*.py", "*.md", "*.json", "*.toml"):
+            for p in (ROOT / folder).rglob(pattern):
+                if p.resolve() not in skip and "__pycache__" not in p.parts:
+                    yield p
 
 
 def test_citations_name_existing_documents_and_sections():
