@@ -57,8 +57,8 @@ def test_example_runs(path, line, before, code, tmp_path, monkeypatch):
 
 def _sections(doc: Path) -> set[str]:
     """Section numbers of a document's headings ``## 3. Title`` / ``### 3.2 Title``."""
-    return {m.group(1) for m in re.finditer(r"^#{2,4}\s+(\d+(?:\.\d+)?)\.?\s", doc.read_text(encoding="utf-8"),
-                                             re.M)}
+    text = doc.read_text(encoding="utf-8")
+    return {m.group(1) for m in re.finditer(r"^#{2,4}\s+(\d+(?:\.\d+)?)\.?\s", text, re.M)}
 
 
 def _sources():

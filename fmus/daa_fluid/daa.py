@@ -1,7 +1,8 @@
 """DAA fluid unit: scattered pressure on a closed wet surface by a doubly asymptotic approximation.
 
-Conventions (docs/conventions.md, docs/daa.md §1): SI, global frame, normals n into the fluid, pressure positive in compression,
-v_n = v.n > 0 when the wall moves into the fluid, force on the structure f = -p A n.
+Conventions (docs/conventions.md, docs/daa.md §1): SI, global frame, normals n into the fluid,
+pressure positive in compression, v_n = v.n > 0 when the wall moves into the fluid, force on the
+structure f = -p A n.
 u_s = v_n - u_i is the scattered normal velocity (u_i = u_inc.n, incident field alone), xi_s = int u_s dt
 the scattered normal displacement (= u.n - int u_i dt for a structure starting from rest at u = 0).
 
@@ -9,8 +10,8 @@ Operators (bem.py): L_s = A^-1 S, S = 1/2 (A L + (A L)^T), L = H^-1 G; A-orthono
 S Phi = A Phi Lam, so a physical vector w has modal coordinates w^ = Phi^T A w and w = Phi w^.
 K = diag(kappa_i), the panel mean curvature (curvature.py).
 
-Orders (matrix forms of docs/daa.md §2, with the velocity/"integrated" forms of docs/daa.md §4.1 that are
-actually integrated; none needs the structure's acceleration):
+Orders (matrix forms of docs/daa.md §2, with the velocity/"integrated" forms of docs/daa.md §4.1
+that are actually integrated; none needs the structure's acceleration):
 
 * "pwa"  plane-wave approximation          p_s = rho c u_s.
 * "vma"  virtual mass                      A p_s = M_f du_s/dt  ->  p_s = rho L_s du_s/dt, with du_s/dt
