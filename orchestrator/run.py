@@ -93,7 +93,7 @@ def check_units(paths: dict[str, Path], cache=None) -> None:
     """Check every FMU against its role; raise ContractError listing all violations.
 
     A pass is remembered in ``cache``/checked under a digest of the FMU file, the role and the
-    checker's own sources, so an unchanged FMU is not parsed twice (~1 s per 25,000 variables)."""
+    checker's own sources, so an unchanged FMU is not parsed twice (parsing grows with the variables)."""
     memo = Path(cache) / "checked" if cache else None
     problems = []
     for role, p in paths.items():
@@ -335,7 +335,7 @@ def explicit_stability(case: Case, master: Master) -> dict:
     """Estimate of the explicit-staggering limit from the units' exposed parameters.
 
     The velocity-form fluids feed back the radiation dashpot rho*c*v with a one-step lag; on a
-    structure of mass per area m that is stable only for a = rho*c*dt/m < 2 (reference/daa.md §4.2;
+    structure of mass per area m that is stable only for a = rho*c*dt/m < 2 (docs/coupling.md §3;
     the Taylor-plate amplification factor is |1 - a| for the lagged dashpot). Refuses (explicit,
     a >= 2) or warns (a >= 1), suggesting implicit coupling.
     """

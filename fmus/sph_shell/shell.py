@@ -6,6 +6,7 @@ Units SI; global Cartesian frame; unit directors/normals point from the structur
 f = -p A n on the current configuration.  Strains: Green–Lagrange membrane [e11, e22, 2e12],
 bending [k11, k22, 2k12] and transverse shear [2e13, 2e23] in the reference tangent frame of each
 stress point, the discrete reference values subtracted (a curved shell starts at exactly zero).
+Theory: docs/shell.md.
 """
 import copy
 import math
@@ -23,7 +24,7 @@ from .mls import mls_operators, tangent_frames
 from .rotation import quaternion_matrices
 from .supports import build_projectors
 
-#: target rotary-inertia ratio J/m = AUTO_J * h² for rotary_scaling="auto" (sph_shell.md §6.3:
+#: target rotary-inertia ratio J/m = AUTO_J * h² for rotary_scaling="auto" (docs/shell.md §9:
 #: 0.083–0.125 h² keeps the bending error < 1 % at 16 particles per wavelength).
 AUTO_J = 0.1
 
