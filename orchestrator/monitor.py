@@ -9,7 +9,7 @@ After every step the master checks what it read from the units:
   W_inc(t) = sum_j A_j int_0^t p_inc,j^2 dt / (rho c)   (J),
   when the fluid exposes ``p_inc``, ``rho`` and ``c``. For a plane wave on a wall the bound holds
   exactly with factor 1: the work per unit area is p v = (2 p_inc - rho c v) v <= p_inc^2 / (rho c)
-  (docs/coupling.md §divergence). Curvature, added mass and the wall's own motion move real
+  (docs/coupling.md §5). Curvature, added mass and the wall's own motion move real
   cases below it (the capped cylinder stores ~2 % of W_inc); the default factor 10 leaves room for
   bodies that gather energy beyond their own area, while an unstable coupling, whose energy grows
   geometrically, crosses it within a few steps of leaving the physical range.
@@ -57,6 +57,7 @@ class DivergenceMonitor:
         self.W_inc = 0.0          # J, incident energy onto the wetted surface so far
         self.work_max = 0.0       # J, largest |interface work| so far
         self._q_prev = None       # sum_j A_j p_inc,j^2 at the step start
+        self.max_ratio = 0.0      # largest E / bound so far (the margin of the energy check)
         self.energies: dict[str, float] = {}
         self.read()
         if self.impedance is not None:
@@ -65,6 +66,12 @@ class DivergenceMonitor:
     def _incident_power(self, master) -> float:
         p = master.f.get("p_inc")
         return float(np.dot(master.Af, p * p))
+
+    def summary(self) -> dict:
+        """The check's figures for summary.json: bound kind, W_inc (J), largest E / bound."""
+        return {"bound": "incident energy" if self.impedance is not None else "interface work",
+                "W_inc": self.W_inc if self.impedance is not None else None,
+                "max_energy_ratio": self.max_ratio, "factor": self.factor}
 
     def read(self) -> dict[str, float]:
         """Read the units' scalar energies into ``energies`` (J)."""
@@ -103,6 +110,8 @@ class DivergenceMonitor:
             bound, what = self.W_inc, "the incident energy that has reached the wetted surface"
         else:
             bound, what = self.work_max, "the largest interface work so far"
+        if bound > 0.0:
+            self.max_ratio = max(self.max_ratio, stored / bound)
         if stored > self.factor * bound and stored > 0.0:
             raise DivergenceError(
                 f"{master.s.label}: diverged {where}: its energy E_kin + E_int + E_plastic = "

@@ -221,6 +221,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
     writer = None
     status, message = "completed", ""
     stability = None
+    monitor = None
     done = 0            # completed communication steps
     recorded = [-1]     # last step written to the results
     try:
@@ -308,6 +309,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
     finally:
         summary = _summary(case, master, status, message, done, t_wall, t_build, h5)
         summary["stability"] = stability
+        summary["divergence_check"] = monitor.summary() if monitor is not None else None
         if writer is not None:
             writer.close(summary)
         (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))

@@ -1,14 +1,23 @@
 """Co-simulation regressions: short runs of both paper cases, both coupling orders, against the
 stored reference results in tests/regression/reference.npz.
 
-Tolerance: 1e-6 of each series' peak. Reproducibility measured while writing the references: two runs
-on this machine are bit-identical (difference 0.0). Across machines BLAS kernels round differently; the
-largest such effect is in the DAA fluid's single-precision incremental projections (DAAFluid._project,
-_physical): replacing all of them by exact double products moves the series by at most 7.2e-8 of their
-peaks (mid-length radial; head 1.0e-8, energy 7e-9), an upper bound for a different float32 rounding
-order. 1e-6 keeps a margin of 14 on that, while any change of the physics fails: a 0.1 % change of
-Young's modulus moves the probe histories by 8.8e-4 (head) and 2.6e-3 (mid-length radial) of their
-peaks (``test_a_physics_change_fails``, which asserts at least 100x the tolerance).
+Tolerance: 1e-6 of each series' peak, set by the spread measured across arithmetic variants of
+one machine (AMD EPYC, AVX2 + FMA), which is the spread another x86-64 machine adds:
+
+* OpenBLAS kernel families (OPENBLAS_CORETYPE = Prescott, Nehalem, Sandybridge vs the default
+  Haswell/Zen kernels: different SIMD widths, with and without FMA, so a different summation order
+  in every BLAS product, above all the DAA fluid's float32 incremental projections): at most
+  1.7e-7 of peak (longitudinal mid-length radial; transverse 4.4e-8);
+* the mesh moved by 2e-16 x N(0, 1) relative per coordinate (a different last bit in the
+  generator's arithmetic): at most 3.3e-9;
+* one vs two BLAS threads, NUMBA_CPU_NAME=generic vs host: bit-identical.
+
+1e-6 keeps a factor 6 on the largest of these, while any change of the physics fails: a 0.1 %
+change of Young's modulus moves the probe histories by 8.8e-4 (head) of their peaks and more
+(``test_a_physics_change_fails``, which asserts at least 100x the tolerance). The references
+need the set-up to be continuous in round-off (tests/test_reproducibility.py): before the MLS
+radius rule was made continuous, one machine's last bits chose among equidistant mesh points and
+the histories differed by 1.7e-3 of peak between machines.
 """
 from __future__ import annotations
 
