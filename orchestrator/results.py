@@ -103,3 +103,21 @@ def open_results(path):
 def completed_steps(f) -> int:
     """Number of steps that are complete in every series (``/time`` is written last)."""
     return int(f["time"].shape[0])
+
+
+def write_probes_csv(h5path, out=None):
+    """Write ``probes.csv`` beside ``results.h5``: a ``time [s]`` column, then one column per
+    probe in the case's order headed ``name [unit]`` (the unit of the probed contract field), one
+    row per recorded step; returns its path."""
+    h5path = Path(h5path)
+    out = Path(out) if out else h5path.with_name("probes.csv")
+    with open_results(h5path) as f:
+        n = completed_steps(f)
+        units = json.loads(f.attrs.get("probe_units", "{}"))
+        recorded = list(f.get("probes", {}))
+        names = [k for k in units if k in recorded] + [k for k in recorded if k not in units]
+        cols = [f["time"][:n]] + [f["probes"][k][:n] for k in names]
+    head = ["time [s]"] + [f"{k} [{units[k]}]" if units.get(k) else k for k in names]
+    np.savetxt(out, np.column_stack(cols), delimiter=",", fmt="%.17g",
+               header=",".join(head), comments="")
+    return out

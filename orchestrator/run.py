@@ -167,11 +167,12 @@ def _probes(case: Case, master: Master) -> list[Probe]:
     return out
 
 
-_FIELD_UNITS = {"u": "m", "v": "m/s", "p": "Pa", "p_inc": "Pa", "p_sca": "Pa", "f": "N"}
-
-
 def _probe_unit(p) -> str:
-    return _FIELD_UNITS.get(p.field, "")
+    """SI unit of a probe's field, from the contract ("" for a field the contract lacks)."""
+    try:
+        return contract_module.ROLES[p.unit].field(p.field).unit
+    except KeyError:
+        return ""
 
 
 def _probe_value(pr: Probe, master: Master) -> float:
@@ -299,10 +300,14 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
         master.close()
         if writer is not None:
             from .report import analyse
+            from .results import write_probes_csv
+            from .vtkhdf import write_vtkhdf
             from .xdmf import write_xdmf
             summary.update(analyse(h5))
-            x = write_xdmf(h5)
-            summary["xdmf"] = str(x) if x else None
+            summary["probes_csv"] = str(write_probes_csv(h5))
+            v = write_vtkhdf(h5)
+            summary["vtkhdf"] = str(v) if v else None
+            summary["xdmf"] = str(write_xdmf(v)) if v else None
             if status == "completed" and (case.plots if plots is None else plots):
                 from .plots import plot_results
                 summary["plots"] = [str(p) for p in plot_results(h5, out)]

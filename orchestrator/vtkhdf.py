@@ -1,0 +1,151 @@
+"""VTKHDF copy of a run's fields, for VTK >= 9.4 and ParaView >= 5.13 (``results.vtkhdf``).
+
+Written with h5py from ``results.h5`` after a run (also a failed or interrupted one), following the
+VTKHDF 2.x specification (docs.vtk.org, "VTKHDF format specification"): a temporal
+``PartitionedDataSetCollection`` whose blocks are temporal ``UnstructuredGrid`` s,
+
+* ``structure``: the structure mesh at its current position x0 + u(t) (m, global frame), with the
+  node vectors ``u`` (displacement, m), ``v`` (velocity, m/s) and, when the fluid uses the same
+  mesh, the fluid's element pressures ``p``, ``p_inc``, ``p_sca`` (Pa, positive in compression) as
+  cell data;
+* ``fluid`` (only when the fluid mesh differs): the fluid mesh in its reference position with the
+  element pressures.
+
+Triangles (stored in results.h5 as quads with a repeated last node) are VTK triangles. Each step's
+points and arrays are appended to flat datasets read through the ``Steps`` offsets; the cells are
+stored once (their offsets repeat). The file is self-contained: it copies the data (about the size
+of the field data in results.h5, plus the current positions).
+
+Group ``/xdmf`` (outside ``/VTKHDF``, which readers ignore) serves ``results.xdmf`` for readers
+without temporal VTKHDF (ParaView 5.11's Xdmf3 reader, which skips hyperslab and function data
+items): per block ``cells`` (m, 4) and, per step k, plain datasets ``points/<k>`` and
+``<array>/<k>`` that are HDF5 virtual datasets mapping the step's rows of the ``/VTKHDF`` arrays in
+the same file (no second copy). Attribute ``center`` of each array group: ``Node`` or ``Cell``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .results import completed_steps, open_results
+
+VERSION = (2, 2)        # temporal composite data sets (2.1) with the 2.2 clarifications
+VTK_TRIANGLE, VTK_QUAD = 5, 9
+PRESSURES = ("p", "p_inc", "p_sca")
+
+
+def vtk_cells(cells):
+    """(connectivity, offsets, types) of (m, 4) cells whose triangles repeat their last node."""
+    cells = np.asarray(cells, dtype=np.int64)
+    tri = cells[:, 3] == cells[:, 2]
+    keep = np.ones(cells.shape, dtype=bool)
+    keep[tri, 3] = False
+    offsets = np.concatenate([[0], np.cumsum(np.where(tri, 3, 4))]).astype(np.int64)
+    types = np.where(tri, VTK_TRIANGLE, VTK_QUAD).astype(np.uint8)
+    return cells[keep], offsets, types
+
+
+def _block(root, name, index, times, points, cells, point_data, cell_data):
+    """One temporal UnstructuredGrid block.
+
+    points: (T, n, 3) moving or (n, 3) fixed; point_data / cell_data: name -> (T, n[, k]) / (T, m)."""
+    T = len(times)
+    g = root.create_group(name, track_order=True)
+    g.attrs["Version"] = np.array(VERSION, dtype=np.int64)
+    _string_attr(g, "Type", "UnstructuredGrid")
+    g.attrs["Index"] = np.int64(index)
+    conn, offsets, types = vtk_cells(cells)
+    m = len(types)
+    moving = points.ndim == 3
+    n = points.shape[-2]
+    g.create_dataset("Points", data=points.reshape(-1, 3) if moving else points)
+    g.create_dataset("Connectivity", data=conn)
+    g.create_dataset("Offsets", data=offsets)
+    g.create_dataset("Types", data=types)
+    # one part, shared by every step: the steps differ only in their point and array offsets
+    g.create_dataset("NumberOfPoints", data=np.array([n], dtype=np.int64))
+    g.create_dataset("NumberOfCells", data=np.array([m], dtype=np.int64))
+    g.create_dataset("NumberOfConnectivityIds", data=np.array([len(conn)], dtype=np.int64))
+    steps = g.create_group("Steps")
+    steps.attrs["NSteps"] = np.int64(T)
+    k = np.arange(T, dtype=np.int64)
+    zeros = np.zeros(T, dtype=np.int64)
+    steps.create_dataset("Values", data=np.asarray(times, dtype=float))
+    steps.create_dataset("PartOffsets", data=zeros)
+    steps.create_dataset("NumberOfParts", data=np.ones(T, dtype=np.int64))
+    steps.create_dataset("PointOffsets", data=k * n if moving else zeros)
+    steps.create_dataset("CellOffsets", data=zeros[:, None])
+    steps.create_dataset("ConnectivityIdOffsets", data=zeros[:, None])
+    for group, data, size in (("PointData", point_data, n), ("CellData", cell_data, m)):
+        dg = g.create_group(group)
+        og = steps.create_group(group + "Offsets")
+        for key, a in data.items():
+            dg.create_dataset(key, data=a.reshape(T * size, *a.shape[2:]))
+            og.create_dataset(key, data=k * size)
+    _xdmf_views(root.file, name, g, cells, T, n, m, moving, point_data, cell_data)
+    return g
+
+
+def _step_view(group, key, src, k, rows):
+    """Virtual dataset ``group/key`` = rows [k*rows, (k+1)*rows) of ``src`` (same file)."""
+    shape = (rows, *src.shape[1:])
+    layout = h5py.VirtualLayout(shape=shape, dtype=src.dtype)
+    layout[...] = h5py.VirtualSource(".", src.name, shape=src.shape)[k * rows:(k + 1) * rows]
+    group.create_virtual_dataset(key, layout)
+
+
+def _xdmf_views(h, name, g, cells, T, n, m, moving, point_data, cell_data):
+    x = h.require_group("xdmf").create_group(name, track_order=True)
+    x.create_dataset("cells", data=np.asarray(cells, dtype=np.int64))
+    pts = x.create_group("points")
+    for k in range(T):
+        if moving:
+            _step_view(pts, str(k), g["Points"], k, n)
+        else:
+            pts[str(k)] = g["Points"]          # hard link: one dataset for every step
+    for group, data, rows, center in (("PointData", point_data, n, "Node"),
+                                      ("CellData", cell_data, m, "Cell")):
+        for key in data:
+            a = x.create_group(key)
+            a.attrs["center"] = center
+            for k in range(T):
+                _step_view(a, str(k), g[group][key], k, rows)
+
+
+def _string_attr(g, key, value):
+    # a fixed-length ASCII string, as the VTK reader expects
+    g.attrs.create(key, np.bytes_(value), dtype=h5py.string_dtype("ascii", len(value)))
+
+
+def write_vtkhdf(h5path, out=None):
+    """Write ``results.vtkhdf`` beside ``results.h5``; returns its path (None without field data)."""
+    h5path = Path(h5path)
+    out = Path(out) if out else h5path.with_suffix(".vtkhdf")
+    with open_results(h5path) as f:
+        if "structure/u" not in f or "structure/cells" not in f:
+            return None
+        T = completed_steps(f)
+        times = f["time"][:T]
+        x0 = f["structure/x0"][:]
+        u = f["structure/u"][:T]
+        v = f["structure/v"][:T]
+        cells_s = f["structure/cells"][:]
+        pf = {k: f[f"fluid/{k}"][:T] for k in PRESSURES if f"fluid/{k}" in f}
+        same = bool(f.attrs.get("same_mesh", False))
+        fluid_mesh = (f["fluid/nodes"][:], f["fluid/cells"][:]) if "fluid/cells" in f else None
+    tmp = out.with_name(out.name + ".part")
+    with h5py.File(tmp, "w", track_order=True) as h:
+        root = h.create_group("VTKHDF", track_order=True)
+        root.attrs["Version"] = np.array(VERSION, dtype=np.int64)
+        _string_attr(root, "Type", "PartitionedDataSetCollection")
+        assembly = root.create_group("Assembly", track_order=True)
+        _block(root, "structure", 0, times, x0[None] + u, cells_s, {"u": u, "v": v},
+               pf if same else {})
+        assembly["structure"] = h5py.SoftLink("/VTKHDF/structure")
+        if pf and not same and fluid_mesh is not None:
+            _block(root, "fluid", 1, times, fluid_mesh[0], fluid_mesh[1], {}, pf)
+            assembly["fluid"] = h5py.SoftLink("/VTKHDF/fluid")
+    tmp.replace(out)
+    return out
