@@ -97,7 +97,8 @@ def _step_view(group, key, src, k, rows):
 
 
 def _xdmf_views(h, name, g, cells, T, n, m, moving, point_data, cell_data):
-    x = h.require_group("xdmf").create_group(name, track_order=True)
+    x = (h["xdmf"] if "xdmf" in h else h.create_group("xdmf", track_order=True)).create_group(
+        name, track_order=True)
     x.create_dataset("cells", data=np.asarray(cells, dtype=np.int64))
     pts = x.create_group("points")
     for k in range(T):

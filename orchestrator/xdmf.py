@@ -3,9 +3,10 @@
 ParaView before 5.13 (Debian 12 ships 5.11) opens ``results.xdmf`` with its default reader
 (Xdmf3ReaderS). That reader skips ``HyperSlab`` and ``Function`` data items, so every data item
 here is a plain HDF5 dataset: the per-step views that :mod:`orchestrator.vtkhdf` writes under
-``/xdmf`` in ``results.vtkhdf``. One temporal grid per block (``structure``, and ``fluid`` when the
-fluid mesh differs): the current positions (m), the node vectors ``u`` (m) and ``v`` (m/s), the
-element pressures ``p``, ``p_inc``, ``p_sca`` (Pa) as cell scalars. Triangles are quads with a
+``/xdmf`` in ``results.vtkhdf``. A temporal collection with, per step, the grid ``structure`` (or,
+when the fluid mesh differs, a spatial collection of the grids ``structure`` and ``fluid``): the
+current positions (m), the node vectors ``u`` (m) and ``v`` (m/s), the element pressures ``p``,
+``p_inc``, ``p_sca`` (Pa) as cell scalars. Triangles are quads with a
 repeated node, which ParaView draws as triangles.
 
 ParaView 5.11's Xdmf3 reader resolves the data file wrongly when the XDMF file is given without a
@@ -29,27 +30,36 @@ def write_xdmf(vtkhdf_path, xdmf_path=None):
     vtkhdf_path = Path(vtkhdf_path)
     xdmf_path = Path(xdmf_path) if xdmf_path else vtkhdf_path.with_suffix(".xdmf")
     name = vtkhdf_path.name
-    out = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0"><Domain>']
+    out = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0"><Domain>',
+           '<Grid Name="results" GridType="Collection" CollectionType="Temporal">']
     with h5py.File(vtkhdf_path, "r") as h:
-        for block, x in h["xdmf"].items():
-            times = h[f"VTKHDF/{block}/Steps/Values"][:]
+        blocks = list(h["xdmf"].items())
+        times = h[f"VTKHDF/{blocks[0][0]}/Steps/Values"][:]
+        grids = {}
+        for block, x in blocks:
             cells = x["cells"]
             topo = (f'<Topology TopologyType="Quadrilateral" NumberOfElements="{cells.shape[0]}">'
                     f'{_hdf(name, cells.name, cells.shape, "Int")}</Topology>')
             arrays = [(key, x[key].attrs["center"]) for key in x if key not in ("cells", "points")]
-            out.append(f'<Grid Name="{block}" GridType="Collection" CollectionType="Temporal">')
-            for k, t in enumerate(times):
+            for k in range(len(times)):
                 pts = x[f"points/{k}"]
-                out.append(f'<Grid Name="{block}_{k}" GridType="Uniform"><Time Value="{t:.17g}"/>'
-                           f'{topo}<Geometry GeometryType="XYZ">{_hdf(name, pts.name, pts.shape)}'
-                           "</Geometry>")
+                g = [f'<Grid Name="{block}" GridType="Uniform">{topo}<Geometry GeometryType="XYZ">'
+                     f"{_hdf(name, pts.name, pts.shape)}</Geometry>"]
                 for key, center in arrays:
                     d = x[f"{key}/{k}"]
                     kind = "Vector" if d.ndim == 2 else "Scalar"
-                    out.append(f'<Attribute Name="{key}" AttributeType="{kind}" Center="{center}">'
-                               f"{_hdf(name, d.name, d.shape)}</Attribute>")
-                out.append("</Grid>")
-            out.append("</Grid>")
+                    g.append(f'<Attribute Name="{key}" AttributeType="{kind}" Center="{center}">'
+                             f"{_hdf(name, d.name, d.shape)}</Attribute>")
+                g.append("</Grid>")
+                grids.setdefault(k, []).append("".join(g))
+    for k, t in enumerate(times):     # one grid per step; a spatial collection of the blocks
+        time = f'<Time Value="{t:.17g}"/>'
+        if len(blocks) == 1:
+            out.append(grids[k][0].replace(">", ">" + time, 1))
+        else:
+            out.append(f'<Grid Name="step_{k}" GridType="Collection" CollectionType="Spatial">'
+                       f'{time}{"".join(grids[k])}</Grid>')
+    out.append("</Grid>")
     out.append("</Domain></Xdmf>")
     xdmf_path.write_text("\n".join(out))
     return xdmf_path

@@ -1,15 +1,25 @@
-"""What a user looks at: XDMF beside the HDF5 (every array it names exists with its shape), PNG plots
-of the probes and deformed shapes, and the run summary."""
+"""What a user looks at: the viewer files as VTK and ParaView read them (results.vtkhdf through the
+vtk wheel's vtkHDFReader, results.xdmf through pvbatch's default reader), probes.csv, PNG plots of
+the probes and deformed shapes, and the run summary."""
 from __future__ import annotations
 
 import json
-from xml.etree import ElementTree
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from orchestrator.case import load_case
+from orchestrator.results import ResultsWriter
 from orchestrator.run import run_case
+from orchestrator.vtkhdf import write_vtkhdf
+from orchestrator.xdmf import write_xdmf
+
+PVBATCH_READ = Path(__file__).with_name("pvbatch_read.py")
 
 
 @pytest.fixture(scope="module")
@@ -20,26 +30,6 @@ def short_run(tmp_path_factory, fmu_cache):
                            "element_size": 0.05}
     case.end, case.every, case.snapshots = 60e-6, 5, (20e-6, 60e-6)
     return out, run_case(case, cache=fmu_cache, progress=False)
-
-
-def test_xdmf_references_existing_datasets(short_run):
-    out, summary = short_run
-    root = ElementTree.parse(out / "results.xdmf").getroot()
-    grids = root.findall(".//Grid[@GridType='Uniform']")
-    with h5py.File(out / "results.h5", "r") as f:
-        assert len(grids) == f["time"].shape[0]
-        n_hdf = 0
-        for item in root.iter("DataItem"):
-            if item.get("Format") != "HDF":
-                continue
-            fname, path = item.text.strip().split(":")
-            assert fname == "results.h5"
-            dims = tuple(int(d) for d in item.get("Dimensions").split())
-            assert f[path].shape == dims, (path, f[path].shape, dims)
-            n_hdf += 1
-        assert n_hdf > 0
-    names = {a.get("Name") for a in root.iter("Attribute")}
-    assert {"displacement", "velocity", "p", "p_inc", "p_sca"} <= names
 
 
 def test_plots_and_summary(short_run):
@@ -58,3 +48,238 @@ def test_plots_and_summary(short_run):
     assert s["probes"]["head_uz"]["peak"] > 0
     assert s["force_balance"]["max_rel"] < 1e-12        # conservative loads
     assert "interface_work_vs_structure_energy_rel" in s["energy"]
+
+
+# --- viewer files read by the real readers ------------------------------------------------------------
+
+def _fields(h5):
+    """What results.h5 holds: times, structure x0/u/v/cells, fluid pressures (and mesh)."""
+    with h5py.File(h5, "r") as f:
+        T = f["time"].shape[0]
+        out = {"t": f["time"][:], "x0": f["structure/x0"][:], "u": f["structure/u"][:T],
+               "v": f["structure/v"][:T], "cells": f["structure/cells"][:],
+               "p": {k: f[f"fluid/{k}"][:T] for k in ("p", "p_inc", "p_sca") if f"fluid/{k}" in f},
+               "same": bool(f.attrs["same_mesh"])}
+        if "fluid/nodes" in f:
+            out["fluid_nodes"], out["fluid_cells"] = f["fluid/nodes"][:], f["fluid/cells"][:]
+    return out
+
+
+def _vtk_read(path):
+    """Every step of a VTKHDF file through VTK's own reader: {times, steps: [{block: {...}}]}."""
+    vtk = pytest.importorskip("vtk")
+    from vtk.util.numpy_support import vtk_to_numpy
+    r = vtk.vtkHDFReader()
+    assert r.CanReadFile(str(path))
+    r.SetFileName(str(path))
+    r.UpdateInformation()
+    times = r.GetOutputInformation(0).Get(vtk.vtkStreamingDemandDrivenPipeline.TIME_STEPS())
+    steps = []
+    for k in range(r.GetNumberOfSteps()):
+        r.SetStep(k)
+        r.Update()
+        pdc = r.GetOutputDataObject(0)
+        assert pdc.IsA("vtkPartitionedDataSetCollection")
+        step = {}
+        for i in range(pdc.GetNumberOfPartitionedDataSets()):
+            ds = pdc.GetPartitionedDataSet(i).GetPartition(0)
+            meta = pdc.GetMetaData(i)     # VTK 9.4 leaves the blocks unnamed: then by Index
+            name = (meta.Get(vtk.vtkCompositeDataSet.NAME()) if meta.Has(vtk.vtkCompositeDataSet.NAME())
+                    else ("structure", "fluid")[i])
+            pd, cd = ds.GetPointData(), ds.GetCellData()
+            step[name] = {
+                "points": vtk_to_numpy(ds.GetPoints().GetData()),
+                "types": np.array([ds.GetCellType(i) for i in range(ds.GetNumberOfCells())]),
+                "conn": vtk_to_numpy(ds.GetCells().GetConnectivityArray()),
+                "point_data": {pd.GetArrayName(j): vtk_to_numpy(pd.GetArray(j))
+                               for j in range(pd.GetNumberOfArrays())},
+                "cell_data": {cd.GetArrayName(j): vtk_to_numpy(cd.GetArray(j))
+                              for j in range(cd.GetNumberOfArrays())}}
+        steps.append(step)
+    return {"times": np.array(times), "steps": steps}
+
+
+def _pvbatch_read(path, tmp_path):
+    """Every step of ``path`` as ParaView's default reader gives it (run in pvbatch)."""
+    pvbatch = shutil.which("pvbatch")
+    if pvbatch is None:
+        pytest.skip("pvbatch not found: install ParaView (Debian: apt-get install python3-paraview; "
+                    ".ci/run does) to test that ParaView's default reader opens the results")
+    out = tmp_path / "pvbatch.json"
+    run = subprocess.run([pvbatch, str(PVBATCH_READ), str(Path(path).resolve()), str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and out.exists(), run.stdout + run.stderr
+    assert "Skipping unrecognized array" not in run.stdout + run.stderr
+    return json.loads(out.read_text())
+
+
+def _check_structure(blk, x0, u, v, p, k):
+    """A reader's structure block at step k against results.h5 (float64 copies: exact)."""
+    np.testing.assert_array_equal(np.asarray(blk["points"]), x0 + u[k])
+    np.testing.assert_array_equal(np.asarray(blk["point_data"]["u"]), u[k])
+    np.testing.assert_array_equal(np.asarray(blk["point_data"]["v"]), v[k])
+    for key, a in p.items():
+        np.testing.assert_array_equal(np.asarray(blk["cell_data"][key]), a[k])
+
+
+def test_vtk_reads_vtkhdf(short_run):
+    """The vtk wheel's vtkHDFReader gives every recorded step with its time, the structure at its
+    current position x0 + u(t) (so a late step differs from step 0 by the recorded displacement
+    change), u and v at the points and p, p_inc, p_sca on the cells."""
+    out, summary = short_run
+    assert summary["vtkhdf"] == str(out / "results.vtkhdf")
+    r = _fields(out / "results.h5")
+    got = _vtk_read(out / "results.vtkhdf")
+    T = len(r["t"])
+    assert T == 13 and len(got["steps"]) == T
+    np.testing.assert_array_equal(got["times"], r["t"])
+    assert r["same"] and all(set(s) == {"structure"} for s in got["steps"])
+    for k in range(T):
+        blk = got["steps"][k]["structure"]
+        assert blk["points"].shape == r["x0"].shape
+        assert len(blk["types"]) == len(r["cells"])
+        assert set(blk["cell_data"]) == {"p", "p_inc", "p_sca"}
+        _check_structure(blk, r["x0"], r["u"], r["v"], r["p"], k)
+    moved = got["steps"][-1]["structure"]["points"] - got["steps"][0]["structure"]["points"]
+    assert np.abs(moved).max() > 1e-7        # the shell has moved (and by exactly u(T) - u(0))
+    np.testing.assert_allclose(moved, r["u"][-1] - r["u"][0], rtol=0, atol=1e-15)
+
+
+def test_paraview_default_reader_opens_xdmf(short_run, tmp_path):
+    """ParaView's default reader for results.xdmf (Xdmf3ReaderS in Debian's 5.11) gives every step
+    with the moving geometry and all arrays."""
+    out, _ = short_run
+    r = _fields(out / "results.h5")
+    got = _pvbatch_read(out / "results.xdmf", tmp_path)
+    T = len(r["t"])
+    assert len(got["times"]) == T
+    np.testing.assert_allclose(got["times"], r["t"], rtol=1e-15, atol=0)
+    for k, step in enumerate(got["steps"]):
+        (blk,) = step                          # one grid: the fluid shares the structure mesh
+        assert blk["n_points"] == len(r["x0"]) and blk["n_cells"] == len(r["cells"])
+        assert set(blk["point_data"]) == {"u", "v"}
+        assert set(blk["cell_data"]) == {"p", "p_inc", "p_sca"}
+        _check_structure(blk, r["x0"], r["u"], r["v"], r["p"], k)
+    assert np.abs(r["u"][-1]).max() > 1e-7
+
+
+def test_paraview_default_reader_opens_vtkhdf(short_run, tmp_path):
+    """Where ParaView reads temporal VTKHDF composites (>= 5.13), its default reader for
+    results.vtkhdf gives the same as VTK's."""
+    out, _ = short_run
+    got = _pvbatch_read(out / "results.vtkhdf", tmp_path)
+    if got["reader"] is None:
+        pytest.skip(f"ParaView {'.'.join(map(str, got['version']))} has no reader for .vtkhdf "
+                    "files with temporal composite data; results.xdmf is the file for it")
+    r = _fields(out / "results.h5")
+    assert len(got["steps"]) == len(r["t"])
+    for k, step in enumerate(got["steps"]):
+        assert [b["name"] for b in step] == ["structure"]
+        _check_structure(step[0], r["x0"], r["u"], r["v"], r["p"], k)
+
+
+def test_probes_csv(short_run):
+    """probes.csv: a time column then one column per probe in the case's order, units in the
+    header, the values of results.h5."""
+    out, summary = short_run
+    path = out / "probes.csv"
+    assert summary["probes_csv"] == str(path)
+    head = path.read_text().splitlines()[0].split(",")
+    assert head == ["time [s]", "head_uz [m]", "pole_uz [m]", "upper_uz [m]", "head_p_inc [Pa]",
+                    "pole_p_inc [Pa]", "upper_p_inc [Pa]"]
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    with h5py.File(out / "results.h5", "r") as f:
+        np.testing.assert_array_equal(data[:, 0], f["time"][:])
+        for j, h in enumerate(head[1:], 1):
+            np.testing.assert_array_equal(data[:, j], f["probes"][h.split()[0]][:])
+
+
+@pytest.fixture
+def two_meshes(tmp_path):
+    """A results file whose fluid mesh differs from the structure's (and has a triangle)."""
+    x0 = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]], float)
+    cells_s = np.array([[0, 1, 2, 3], [1, 4, 2, 2]])            # a quad and a triangle
+    nodes_f = np.array([[0, 0, 0.1], [2, 0, 0.1], [2, 1, 0.1], [0, 1, 0.1]])
+    cells_f = np.array([[0, 1, 2, 2], [0, 2, 3, 3]])            # two triangles
+    rng = np.random.default_rng(1)
+    T = 4
+    u, v = rng.normal(size=(T, 5, 3)) * 1e-3, rng.normal(size=(T, 5, 3))
+    p = {k: rng.normal(size=(T, 2)) for k in ("p", "p_inc", "p_sca")}
+    w = ResultsWriter(tmp_path / "results.h5",
+                      {"structure/u": (5, 3), "structure/v": (5, 3),
+                       **{f"fluid/{k}": (2,) for k in p}},
+                      static={"structure/x0": x0, "structure/cells": cells_s,
+                              "fluid/nodes": nodes_f, "fluid/cells": cells_f},
+                      attrs={"same_mesh": False})
+    for k in range(T):
+        w.append(1e-6 * k, {"structure/u": u[k], "structure/v": v[k],
+                            **{f"fluid/{key}": a[k] for key, a in p.items()}})
+    w.close()
+    vtkhdf = write_vtkhdf(tmp_path / "results.h5")
+    write_xdmf(vtkhdf)
+    return tmp_path, dict(x0=x0, u=u, v=v, p=p, nodes_f=nodes_f, T=T)
+
+
+def test_vtk_reads_separate_fluid_block(two_meshes):
+    """A fluid mesh of its own is a second block, fixed, with the pressures on its cells;
+    triangles are VTK triangles (5), quads VTK quads (9)."""
+    out, d = two_meshes
+    got = _vtk_read(out / "results.vtkhdf")
+    assert len(got["steps"]) == d["T"]
+    for k, step in enumerate(got["steps"]):
+        s, f = step["structure"], step["fluid"]
+        _check_structure(s, d["x0"], d["u"], d["v"], {}, k)
+        assert s["cell_data"] == {}
+        assert s["types"].tolist() == [9, 5] and s["conn"].tolist() == [0, 1, 2, 3, 1, 4, 2]
+        np.testing.assert_array_equal(f["points"], d["nodes_f"])
+        assert f["types"].tolist() == [5, 5] and f["conn"].tolist() == [0, 1, 2, 0, 2, 3]
+        assert set(f["cell_data"]) == set(d["p"]) and f["point_data"] == {}
+        for key, a in d["p"].items():
+            np.testing.assert_array_equal(f["cell_data"][key], a[k])
+
+
+def test_paraview_reads_separate_fluid_block(two_meshes, tmp_path):
+    """Through ParaView's default XDMF reader: the structure grid, then the fixed fluid grid with
+    its pressures, at every step."""
+    out, d = two_meshes
+    got = _pvbatch_read(out / "results.xdmf", tmp_path)
+    assert len(got["steps"]) == d["T"]
+    for k, step in enumerate(got["steps"]):
+        s, f = step                            # unnamed pieces, in the file's order
+        assert s["n_cells"] == 2 and set(s["point_data"]) == {"u", "v"} and s["cell_data"] == {}
+        _check_structure(s, d["x0"], d["u"], d["v"], {}, k)
+        assert f["point_data"] == {} and set(f["cell_data"]) == set(d["p"])
+        np.testing.assert_array_equal(f["points"], d["nodes_f"])
+        for key, a in d["p"].items():
+            np.testing.assert_array_equal(f["cell_data"][key], a[k])
+
+
+def test_interrupted_run_writes_viewer_files(tmp_path, fmu_cache, monkeypatch):
+    """A run stopped part-way (as by Ctrl-C) still leaves probes.csv, results.vtkhdf and
+    results.xdmf with every recorded step."""
+    import orchestrator.run as run_module
+
+    case = load_case("taylor_plate", output_dir=tmp_path)
+    case.end, case.every = 200 * case.dt, 10
+    step = run_module.Master.step
+    calls = [0]
+
+    def stepping(self, dt):
+        step(self, dt)
+        calls[0] += 1
+        if calls[0] == 35:
+            run_module._STOP["requested"] = True
+
+    monkeypatch.setattr(run_module.Master, "step", stepping)
+    monkeypatch.setitem(run_module._STOP, "requested", False)
+    with pytest.raises(KeyboardInterrupt):
+        run_case(case, cache=fmu_cache, progress=False)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["steps"] == 35
+    with h5py.File(tmp_path / "results.h5", "r") as f:
+        t = f["time"][:]
+    assert len(t) == 4                                   # steps 0, 10, 20, 30
+    data = np.loadtxt(tmp_path / "probes.csv", delimiter=",", skiprows=1, ndmin=2)
+    np.testing.assert_array_equal(data[:, 0], t)
+    np.testing.assert_array_equal(_vtk_read(tmp_path / "results.vtkhdf")["times"], t)
+    assert (tmp_path / "results.xdmf").exists()
