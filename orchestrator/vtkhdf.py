@@ -1,4 +1,4 @@
-"""VTKHDF copy of a run's fields, for VTK >= 9.4 and ParaView >= 5.13 (``results.vtkhdf``).
+"""VTKHDF copy of a run's fields (``results.vtkhdf``), for VTK >= 9.4 and ParaView built on it.
 
 Written with h5py from ``results.h5`` after a run (also a failed or interrupted one), following the
 VTKHDF 2.x specification (docs.vtk.org, "VTKHDF format specification"): a temporal
