@@ -34,6 +34,7 @@ from .results import completed_steps, open_results
 VERSION = (2, 2)        # temporal composite data sets (2.1) with the 2.2 clarifications
 VTK_TRIANGLE, VTK_QUAD = 5, 9
 PRESSURES = ("p", "p_inc", "p_sca")
+COPY_FLOATS = 2 ** 23    # values copied at a time from results.h5 (64 MB of float64)
 
 
 def vtk_cells(cells):
@@ -47,10 +48,25 @@ def vtk_cells(cells):
     return cells[keep], offsets, types
 
 
-def _block(root, name, index, times, points, cells, point_data, cell_data):
+def _flat(group, key, src, T, add=None):
+    """Dataset ``group/key`` = the first T steps of ``src`` (T', rows, ...) stacked to
+    (T * rows, ...), plus ``add`` (rows, ...) if given; copied in blocks of steps (bounded memory)."""
+    rows, rest = src.shape[1], src.shape[2:]
+    d = group.create_dataset(key, shape=(T * rows, *rest), dtype="f8")
+    per = rows * int(np.prod(rest, dtype=np.int64))
+    block = max(1, COPY_FLOATS // max(per, 1))
+    for a in range(0, T, block):
+        b = min(T, a + block)
+        x = src[a:b]
+        d[a * rows:b * rows] = (x if add is None else x + add).reshape((b - a) * rows, *rest)
+    return d
+
+
+def _block(root, name, index, times, points, cells, point_data, cell_data, u=None):
     """One temporal UnstructuredGrid block.
 
-    points: (T, n, 3) moving or (n, 3) fixed; point_data / cell_data: name -> (T, n[, k]) / (T, m)."""
+    points: (n, 3) reference positions, moving by ``u`` (T', n, 3) if given, else fixed;
+    point_data / cell_data: name -> (T', n[, k]) / (T', m) datasets (the first T steps are used)."""
     T = len(times)
     g = root.create_group(name, track_order=True)
     g.attrs["Version"] = np.array(VERSION, dtype=np.int64)
@@ -58,9 +74,12 @@ def _block(root, name, index, times, points, cells, point_data, cell_data):
     g.attrs["Index"] = np.int64(index)
     conn, offsets, types = vtk_cells(cells)
     m = len(types)
-    moving = points.ndim == 3
-    n = points.shape[-2]
-    g.create_dataset("Points", data=points.reshape(-1, 3) if moving else points)
+    moving = u is not None
+    n = points.shape[0]
+    if moving:
+        _flat(g, "Points", u, T, add=points)
+    else:
+        g.create_dataset("Points", data=points)
     g.create_dataset("Connectivity", data=conn)
     g.create_dataset("Offsets", data=offsets)
     g.create_dataset("Types", data=types)
@@ -82,7 +101,7 @@ def _block(root, name, index, times, points, cells, point_data, cell_data):
         dg = g.create_group(group)
         og = steps.create_group(group + "Offsets")
         for key, a in data.items():
-            dg.create_dataset(key, data=a.reshape(T * size, *a.shape[2:]))
+            _flat(dg, key, a, T)
             og.create_dataset(key, data=k * size)
     _xdmf_views(root.file, name, g, cells, T, n, m, moving, point_data, cell_data)
     return g
@@ -121,32 +140,28 @@ def _string_attr(g, key, value):
 
 
 def write_vtkhdf(h5path, out=None):
-    """Write ``results.vtkhdf`` beside ``results.h5``; returns its path (None without field data)."""
+    """Write ``results.vtkhdf`` beside ``results.h5`` (replacing it whole, through a ``.part``
+    file); returns its path (None without field data or recorded steps)."""
     h5path = Path(h5path)
     out = Path(out) if out else h5path.with_suffix(".vtkhdf")
-    with open_results(h5path) as f:
-        if "structure/u" not in f or "structure/cells" not in f:
-            return None
-        T = completed_steps(f)
-        times = f["time"][:T]
-        x0 = f["structure/x0"][:]
-        u = f["structure/u"][:T]
-        v = f["structure/v"][:T]
-        cells_s = f["structure/cells"][:]
-        pf = {k: f[f"fluid/{k}"][:T] for k in PRESSURES if f"fluid/{k}" in f}
-        same = bool(f.attrs.get("same_mesh", False))
-        fluid_mesh = (f["fluid/nodes"][:], f["fluid/cells"][:]) if "fluid/cells" in f else None
     tmp = out.with_name(out.name + ".part")
-    with h5py.File(tmp, "w", track_order=True) as h:
-        root = h.create_group("VTKHDF", track_order=True)
-        root.attrs["Version"] = np.array(VERSION, dtype=np.int64)
-        _string_attr(root, "Type", "PartitionedDataSetCollection")
-        assembly = root.create_group("Assembly", track_order=True)
-        _block(root, "structure", 0, times, x0[None] + u, cells_s, {"u": u, "v": v},
-               pf if same else {})
-        assembly["structure"] = h5py.SoftLink("/VTKHDF/structure")
-        if pf and not same and fluid_mesh is not None:
-            _block(root, "fluid", 1, times, fluid_mesh[0], fluid_mesh[1], {}, pf)
-            assembly["fluid"] = h5py.SoftLink("/VTKHDF/fluid")
+    with open_results(h5path) as f:
+        times = f["time"][:completed_steps(f)]
+        if "structure/u" not in f or "structure/cells" not in f or len(times) == 0:
+            return None
+        pf = {k: f[f"fluid/{k}"] for k in PRESSURES if f"fluid/{k}" in f}
+        same = bool(f.attrs.get("same_mesh", False))
+        with h5py.File(tmp, "w", track_order=True) as h:
+            root = h.create_group("VTKHDF", track_order=True)
+            root.attrs["Version"] = np.array(VERSION, dtype=np.int64)
+            _string_attr(root, "Type", "PartitionedDataSetCollection")
+            assembly = root.create_group("Assembly", track_order=True)
+            _block(root, "structure", 0, times, f["structure/x0"][:], f["structure/cells"][:],
+                   {"u": f["structure/u"], "v": f["structure/v"]}, pf if same else {},
+                   u=f["structure/u"])
+            assembly["structure"] = h5py.SoftLink("/VTKHDF/structure")
+            if pf and not same and "fluid/cells" in f and "fluid/nodes" in f:
+                _block(root, "fluid", 1, times, f["fluid/nodes"][:], f["fluid/cells"][:], {}, pf)
+                assembly["fluid"] = h5py.SoftLink("/VTKHDF/fluid")
     tmp.replace(out)
     return out

@@ -195,8 +195,11 @@ def test_probes_csv(short_run):
 
 
 @pytest.fixture
-def two_meshes(tmp_path):
-    """A results file whose fluid mesh differs from the structure's (and has a triangle)."""
+def two_meshes(tmp_path, monkeypatch):
+    """A results file whose fluid mesh differs from the structure's (and has a triangle), turned
+    into viewer files copying 1-2 steps at a time (as a long run's are, in blocks)."""
+    import orchestrator.vtkhdf
+    monkeypatch.setattr(orchestrator.vtkhdf, "COPY_FLOATS", 20)
     x0 = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]], float)
     cells_s = np.array([[0, 1, 2, 3], [1, 4, 2, 2]])            # a quad and a triangle
     nodes_f = np.array([[0, 0, 0.1], [2, 0, 0.1], [2, 1, 0.1], [0, 1, 0.1]])
