@@ -307,6 +307,9 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
             summary["probes_csv"] = str(write_probes_csv(h5))
             v = write_vtkhdf(h5)
             summary["vtkhdf"] = str(v) if v else None
+            if v is None:        # no fields recorded: drop an earlier run's viewer files
+                for stale in (h5.with_suffix(".vtkhdf"), h5.with_suffix(".xdmf")):
+                    stale.unlink(missing_ok=True)
             summary["xdmf"] = str(write_xdmf(v)) if v else None
             if status == "completed" and (case.plots if plots is None else plots):
                 from .plots import plot_results

@@ -286,3 +286,17 @@ def test_interrupted_run_writes_viewer_files(tmp_path, fmu_cache, monkeypatch):
     np.testing.assert_array_equal(data[:, 0], t)
     np.testing.assert_array_equal(_vtk_read(tmp_path / "results.vtkhdf")["times"], t)
     assert (tmp_path / "results.xdmf").exists()
+
+
+def test_run_without_fields_writes_probes_only(tmp_path, fmu_cache):
+    """With ``[output] fields = false`` there is nothing to view: an earlier run's viewer files in
+    the folder are removed (they would show another run), probes.csv is written."""
+    for name in ("results.vtkhdf", "results.xdmf"):
+        (tmp_path / name).write_text("from an earlier run")
+    case = load_case("taylor_plate", output_dir=tmp_path)
+    case.end, case.every, case.fields = 20 * case.dt, 10, False
+    s = run_case(case, cache=fmu_cache, progress=False, plots=False)
+    assert s["vtkhdf"] is None and s["xdmf"] is None
+    assert not (tmp_path / "results.vtkhdf").exists() and not (tmp_path / "results.xdmf").exists()
+    data = np.loadtxt(tmp_path / "probes.csv", delimiter=",", skiprows=1)
+    assert data.shape == (3, 3)                   # steps 0, 10, 20; time and two probes
