@@ -107,12 +107,19 @@ def _block(root, name, index, times, points, cells, point_data, cell_data, u=Non
     return g
 
 
-def _step_view(group, key, src, k, rows):
-    """Virtual dataset ``group/key`` = rows [k*rows, (k+1)*rows) of ``src`` (same file)."""
-    shape = (rows, *src.shape[1:])
-    layout = h5py.VirtualLayout(shape=shape, dtype=src.dtype)
-    layout[...] = h5py.VirtualSource(".", src.name, shape=src.shape)[k * rows:(k + 1) * rows]
-    group.create_virtual_dataset(key, layout)
+def _step_views(group, src, T, rows):
+    """Virtual datasets ``group/<k>`` = rows [k*rows, (k+1)*rows) of ``src`` (same file), k < T.
+
+    h5py's low-level API: its high-level VirtualLayout costs about 1 ms per dataset."""
+    rest = tuple(src.shape[1:])
+    vspace = h5py.h5s.create_simple((rows, *rest))
+    sspace = h5py.h5s.create_simple(tuple(src.shape))
+    name = src.name.encode()
+    for k in range(T):
+        sspace.select_hyperslab((k * rows, *(0,) * len(rest)), (rows, *rest))
+        dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+        dcpl.set_virtual(vspace, b".", name, sspace)
+        h5py.h5d.create(group.id, str(k).encode(), src.id.get_type(), vspace, dcpl=dcpl).close()
 
 
 def _xdmf_views(h, name, g, cells, T, n, m, moving, point_data, cell_data):
@@ -120,18 +127,17 @@ def _xdmf_views(h, name, g, cells, T, n, m, moving, point_data, cell_data):
         name, track_order=True)
     x.create_dataset("cells", data=np.asarray(cells, dtype=np.int64))
     pts = x.create_group("points")
-    for k in range(T):
-        if moving:
-            _step_view(pts, str(k), g["Points"], k, n)
-        else:
+    if moving:
+        _step_views(pts, g["Points"], T, n)
+    else:
+        for k in range(T):
             pts[str(k)] = g["Points"]          # hard link: one dataset for every step
     for group, data, rows, center in (("PointData", point_data, n, "Node"),
                                       ("CellData", cell_data, m, "Cell")):
         for key in data:
             a = x.create_group(key)
             a.attrs["center"] = center
-            for k in range(T):
-                _step_view(a, str(k), g[group][key], k, rows)
+            _step_views(a, g[group][key], T, rows)
 
 
 def _string_attr(g, key, value):
