@@ -300,3 +300,24 @@ def test_run_without_fields_writes_probes_only(tmp_path, fmu_cache):
     assert not (tmp_path / "results.vtkhdf").exists() and not (tmp_path / "results.xdmf").exists()
     data = np.loadtxt(tmp_path / "probes.csv", delimiter=",", skiprows=1)
     assert data.shape == (3, 3)                   # steps 0, 10, 20; time and two probes
+
+
+def test_meshio_reads_xdmf(short_run):
+    """meshio (a dependency already) reads results.xdmf as a time series: the mesh, and at every
+    step the arrays of results.h5."""
+    import meshio
+
+    out, _ = short_run
+    r = _fields(out / "results.h5")
+    with meshio.xdmf.TimeSeriesReader(str(out / "results.xdmf")) as reader:
+        points, cells = reader.read_points_cells()
+        np.testing.assert_array_equal(points, r["x0"] + r["u"][0])   # the first step's positions
+        assert [c.type for c in cells] == ["quad"] and len(cells[0].data) == len(r["cells"])
+        assert reader.num_steps == len(r["t"])
+        for k in range(reader.num_steps):
+            t, pd, cd = reader.read_data(k)
+            assert t == r["t"][k]
+            np.testing.assert_array_equal(pd["u"], r["u"][k])
+            np.testing.assert_array_equal(pd["v"], r["v"][k])
+            for key, a in r["p"].items():
+                np.testing.assert_array_equal(cd[key][0], a[k])
