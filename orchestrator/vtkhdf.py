@@ -11,14 +11,17 @@ VTKHDF 2.x specification (docs.vtk.org, "VTKHDF format specification"): a tempor
 * ``fluid`` (only when the fluid mesh differs): the fluid mesh in its reference position with the
   element pressures.
 
-Triangles (stored in results.h5 as quads with a repeated last node) are VTK triangles. Each step's
+Triangles (stored in results.h5 as quads with a repeated last node) are VTK triangles. A unit
+without a mesh of ours (another FMU) gives its points (structure) or element centroids (fluid) as
+vertex cells. Each step's
 points and arrays are appended to flat datasets read through the ``Steps`` offsets; the cells are
 stored once (their offsets repeat). The file is self-contained: it copies the data (about the size
 of the field data in results.h5, plus the current positions).
 
 Group ``/xdmf`` (outside ``/VTKHDF``, which readers ignore) serves ``results.xdmf`` for readers
 without temporal VTKHDF (ParaView 5.11's Xdmf3 reader, which skips hyperslab and function data
-items): per block ``cells`` (m, 4) and, per step k, plain datasets ``points/<k>`` and
+items): per block ``cells`` (m, 4), or (n, 1) point ids for vertices (attribute ``topology``:
+``Quadrilateral`` or ``Polyvertex``), and, per step k, plain datasets ``points/<k>`` and
 ``<array>/<k>`` that are HDF5 virtual datasets mapping the step's rows of the ``/VTKHDF`` arrays in
 the same file (no second copy). Attribute ``center`` of each array group: ``Node`` or ``Cell``.
 """
@@ -32,13 +35,17 @@ import numpy as np
 from .results import completed_steps, open_results
 
 VERSION = (2, 2)        # temporal composite data sets (2.1) with the 2.2 clarifications
-VTK_TRIANGLE, VTK_QUAD = 5, 9
+VTK_VERTEX, VTK_TRIANGLE, VTK_QUAD = 1, 5, 9
 PRESSURES = ("p", "p_inc", "p_sca")
 COPY_FLOATS = 2 ** 23    # values copied at a time from results.h5 (64 MB of float64)
 
 
-def vtk_cells(cells):
-    """(connectivity, offsets, types) of (m, 4) cells whose triangles repeat their last node."""
+def vtk_cells(cells, n):
+    """(connectivity, offsets, types) of (m, 4) cells whose triangles repeat their last node, or,
+    for ``cells`` None (an FMU without a mesh), one vertex cell per point of the n points."""
+    if cells is None:
+        ids = np.arange(n, dtype=np.int64)
+        return ids, np.arange(n + 1, dtype=np.int64), np.full(n, VTK_VERTEX, dtype=np.uint8)
     cells = np.asarray(cells, dtype=np.int64)
     tri = cells[:, 3] == cells[:, 2]
     keep = np.ones(cells.shape, dtype=bool)
@@ -72,10 +79,10 @@ def _block(root, name, index, times, points, cells, point_data, cell_data, u=Non
     g.attrs["Version"] = np.array(VERSION, dtype=np.int64)
     _string_attr(g, "Type", "UnstructuredGrid")
     g.attrs["Index"] = np.int64(index)
-    conn, offsets, types = vtk_cells(cells)
-    m = len(types)
     moving = u is not None
     n = points.shape[0]
+    conn, offsets, types = vtk_cells(cells, n)
+    m = len(types)
     if moving:
         _flat(g, "Points", u, T, add=points)
     else:
@@ -125,7 +132,9 @@ def _step_views(group, src, T, rows):
 def _xdmf_views(h, name, g, cells, T, n, m, moving, point_data, cell_data):
     x = (h["xdmf"] if "xdmf" in h else h.create_group("xdmf", track_order=True)).create_group(
         name, track_order=True)
-    x.create_dataset("cells", data=np.asarray(cells, dtype=np.int64))
+    x.attrs["topology"] = "Polyvertex" if cells is None else "Quadrilateral"
+    x.create_dataset("cells", data=np.arange(n, dtype=np.int64)[:, None] if cells is None
+                     else np.asarray(cells, dtype=np.int64))
     pts = x.create_group("points")
     if moving:
         _step_views(pts, g["Points"], T, n)
@@ -153,21 +162,26 @@ def write_vtkhdf(h5path, out=None):
     tmp = out.with_name(out.name + ".part")
     with open_results(h5path) as f:
         times = f["time"][:completed_steps(f)]
-        if "structure/u" not in f or "structure/cells" not in f or len(times) == 0:
+        if "structure/u" not in f or len(times) == 0:
             return None
         pf = {k: f[f"fluid/{k}"] for k in PRESSURES if f"fluid/{k}" in f}
         same = bool(f.attrs.get("same_mesh", False))
+        cells = f["structure/cells"][:] if "structure/cells" in f else None
         with h5py.File(tmp, "w", track_order=True) as h:
             root = h.create_group("VTKHDF", track_order=True)
             root.attrs["Version"] = np.array(VERSION, dtype=np.int64)
             _string_attr(root, "Type", "PartitionedDataSetCollection")
             assembly = root.create_group("Assembly", track_order=True)
-            _block(root, "structure", 0, times, f["structure/x0"][:], f["structure/cells"][:],
+            _block(root, "structure", 0, times, f["structure/x0"][:], cells,
                    {"u": f["structure/u"], "v": f["structure/v"]}, pf if same else {},
                    u=f["structure/u"])
             assembly["structure"] = h5py.SoftLink("/VTKHDF/structure")
-            if pf and not same and "fluid/cells" in f and "fluid/nodes" in f:
-                _block(root, "fluid", 1, times, f["fluid/nodes"][:], f["fluid/cells"][:], {}, pf)
+            if pf and not same:
+                if "fluid/cells" in f and "fluid/nodes" in f:
+                    nodes, cells = f["fluid/nodes"][:], f["fluid/cells"][:]
+                else:                            # the element centroids, one vertex each
+                    nodes, cells = f["fluid/xc"][:], None
+                _block(root, "fluid", 1, times, nodes, cells, {}, pf)
                 assembly["fluid"] = h5py.SoftLink("/VTKHDF/fluid")
     tmp.replace(out)
     return out

@@ -1,13 +1,13 @@
 """XDMF (version 3) index of ``results.vtkhdf``, for readers without temporal VTKHDF.
 
-ParaView before 5.13 (Debian 12 ships 5.11) opens ``results.xdmf`` with its default reader
-(Xdmf3ReaderS). That reader skips ``HyperSlab`` and ``Function`` data items, so every data item
+ParaView 5.11 (Debian 12), which cannot read temporal VTKHDF, opens ``results.xdmf`` with its
+default reader (Xdmf3ReaderS). That reader skips ``HyperSlab`` and ``Function`` data items, so every data item
 here is a plain HDF5 dataset: the per-step views that :mod:`orchestrator.vtkhdf` writes under
 ``/xdmf`` in ``results.vtkhdf``. A temporal collection with, per step, the grid ``structure`` (or,
 when the fluid mesh differs, a spatial collection of the grids ``structure`` and ``fluid``): the
 current positions (m), the node vectors ``u`` (m) and ``v`` (m/s), the element pressures ``p``,
-``p_inc``, ``p_sca`` (Pa) as cell scalars. Triangles are quads with a
-repeated node, which ParaView draws as triangles.
+``p_inc``, ``p_sca`` (Pa) as cell scalars. Triangles are quads with a repeated node, which
+ParaView draws as triangles; a unit without a mesh of ours is a polyvertex grid of its points.
 
 ParaView 5.11's Xdmf3 reader resolves the data file wrongly when the XDMF file is given without a
 directory (``results.xdmf``); ``./results.xdmf`` or an absolute path work (the GUI passes one).
@@ -38,7 +38,9 @@ def write_xdmf(vtkhdf_path, xdmf_path=None):
         grids = {}
         for block, x in blocks:
             cells = x["cells"]
-            topo = (f'<Topology TopologyType="Quadrilateral" NumberOfElements="{cells.shape[0]}">'
+            kind = x.attrs["topology"]
+            per = ' NodesPerElement="1"' if kind == "Polyvertex" else ""
+            topo = (f'<Topology TopologyType="{kind}" NumberOfElements="{cells.shape[0]}"{per}>'
                     f'{_hdf(name, cells.name, cells.shape, "Int")}</Topology>')
             arrays = [(key, x[key].attrs["center"]) for key in x if key not in ("cells", "points")]
             for k in range(len(times)):

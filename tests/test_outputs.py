@@ -257,6 +257,47 @@ def test_paraview_reads_separate_fluid_block(two_meshes, tmp_path):
             np.testing.assert_array_equal(f["cell_data"][key], a[k])
 
 
+@pytest.fixture
+def meshless(tmp_path):
+    """A results file of units without a mesh of ours (other FMUs): points and centroids only."""
+    rng = np.random.default_rng(2)
+    T, n, m = 3, 6, 4
+    x0, xc = rng.normal(size=(n, 3)), rng.normal(size=(m, 3))
+    u, v, p = rng.normal(size=(T, n, 3)), rng.normal(size=(T, n, 3)), rng.normal(size=(T, m))
+    w = ResultsWriter(tmp_path / "results.h5",
+                      {"structure/u": (n, 3), "structure/v": (n, 3), "fluid/p": (m,)},
+                      static={"structure/x0": x0, "fluid/xc": xc}, attrs={"same_mesh": False})
+    for k in range(T):
+        w.append(1e-6 * k, {"structure/u": u[k], "structure/v": v[k], "fluid/p": p[k]})
+    w.close()
+    write_xdmf(write_vtkhdf(tmp_path / "results.h5"))
+    return tmp_path, dict(x0=x0, xc=xc, u=u, v=v, p=p, T=T)
+
+
+def test_vtk_reads_units_without_mesh(meshless):
+    """Without meshes the structure points and the fluid centroids are vertex cells (VTK 1)."""
+    out, d = meshless
+    got = _vtk_read(out / "results.vtkhdf")
+    assert len(got["steps"]) == d["T"]
+    for k, step in enumerate(got["steps"]):
+        s, f = step["structure"], step["fluid"]
+        _check_structure(s, d["x0"], d["u"], d["v"], {}, k)
+        assert s["types"].tolist() == [1] * len(d["x0"]) and f["types"].tolist() == [1] * len(d["xc"])
+        np.testing.assert_array_equal(f["points"], d["xc"])
+        np.testing.assert_array_equal(f["cell_data"]["p"], d["p"][k])
+
+
+def test_paraview_reads_units_without_mesh(meshless, tmp_path):
+    out, d = meshless
+    got = _pvbatch_read(out / "results.xdmf", tmp_path)
+    assert len(got["steps"]) == d["T"]
+    for k, (s, f) in enumerate(got["steps"]):
+        assert s["n_cells"] == len(d["x0"]) and f["n_cells"] == len(d["xc"])
+        _check_structure(s, d["x0"], d["u"], d["v"], {}, k)
+        np.testing.assert_array_equal(f["points"], d["xc"])
+        np.testing.assert_array_equal(f["cell_data"]["p"], d["p"][k])
+
+
 def test_interrupted_run_writes_viewer_files(tmp_path, fmu_cache, monkeypatch):
     """A run stopped part-way (as by Ctrl-C) still leaves probes.csv, results.vtkhdf and
     results.xdmf with every recorded step."""
