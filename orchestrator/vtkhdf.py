@@ -5,11 +5,12 @@ VTKHDF 2.x specification (docs.vtk.org, "VTKHDF format specification"): a tempor
 ``PartitionedDataSetCollection`` whose blocks are temporal ``UnstructuredGrid`` s,
 
 * ``structure``: the structure mesh at its current position x0 + u(t) (m, global frame), with the
-  node vectors ``u`` (displacement, m), ``v`` (velocity, m/s) and, when the fluid uses the same
-  mesh, the fluid's element pressures ``p``, ``p_inc``, ``p_sca`` (Pa, positive in compression) as
-  cell data;
+  node vectors ``u`` (displacement, m), ``v`` (velocity, m/s), the fixed reference normals ``n0``
+  and tributary areas ``area`` (m²) and, when the fluid uses the same mesh, the fluid's element
+  pressures ``p``, ``p_inc``, ``p_sca`` (Pa, positive in compression), normals ``nc`` and areas
+  ``element_area`` (m²) as cell data;
 * ``fluid`` (only when the fluid mesh differs): the fluid mesh in its reference position with the
-  element pressures.
+  element pressures, normals and areas.
 
 Triangles (stored in results.h5 as quads with a repeated last node) are VTK triangles. A unit
 without a mesh of ours (another FMU) gives its points (structure) or element centroids (fluid) as
@@ -69,11 +70,13 @@ def _flat(group, key, src, T, add=None):
     return d
 
 
-def _block(root, name, index, times, points, cells, point_data, cell_data, u=None):
+def _block(root, name, index, times, points, cells, point_data, cell_data, u=None, fixed=()):
     """One temporal UnstructuredGrid block.
 
     points: (n, 3) reference positions, moving by ``u`` (T', n, 3) if given, else fixed;
-    point_data / cell_data: name -> (T', n[, k]) / (T', m) datasets (the first T steps are used)."""
+    point_data / cell_data: name -> (T', n[, k]) / (T', m) datasets (the first T steps are used);
+    fixed: (group, name, array) of arrays that do not change, group "PointData" or "CellData",
+    stored once (their step offsets are 0)."""
     T = len(times)
     g = root.create_group(name, track_order=True)
     g.attrs["Version"] = np.array(VERSION, dtype=np.int64)
@@ -110,7 +113,10 @@ def _block(root, name, index, times, points, cells, point_data, cell_data, u=Non
         for key, a in data.items():
             _flat(dg, key, a, T)
             og.create_dataset(key, data=k * size)
-    _xdmf_views(root.file, name, g, cells, T, n, m, moving, point_data, cell_data)
+    for group, key, a in fixed:
+        g[group].create_dataset(key, data=np.asarray(a, dtype=float))
+        steps[group + "Offsets"].create_dataset(key, data=zeros)
+    _xdmf_views(root.file, name, g, cells, T, n, m, moving, point_data, cell_data, fixed)
     return g
 
 
@@ -129,7 +135,7 @@ def _step_views(group, src, T, rows):
         h5py.h5d.create(group.id, str(k).encode(), src.id.get_type(), vspace, dcpl=dcpl).close()
 
 
-def _xdmf_views(h, name, g, cells, T, n, m, moving, point_data, cell_data):
+def _xdmf_views(h, name, g, cells, T, n, m, moving, point_data, cell_data, fixed):
     x = (h["xdmf"] if "xdmf" in h else h.create_group("xdmf", track_order=True)).create_group(
         name, track_order=True)
     x.attrs["topology"] = "Polyvertex" if cells is None else "Quadrilateral"
@@ -139,14 +145,22 @@ def _xdmf_views(h, name, g, cells, T, n, m, moving, point_data, cell_data):
     if moving:
         _step_views(pts, g["Points"], T, n)
     else:
-        for k in range(T):
-            pts[str(k)] = g["Points"]          # hard link: one dataset for every step
-    for group, data, rows, center in (("PointData", point_data, n, "Node"),
-                                      ("CellData", cell_data, m, "Cell")):
+        _same_every_step(pts, g["Points"], T)
+    center = {"PointData": "Node", "CellData": "Cell"}
+    for group, data, rows in (("PointData", point_data, n), ("CellData", cell_data, m)):
         for key in data:
             a = x.create_group(key)
-            a.attrs["center"] = center
+            a.attrs["center"] = center[group]
             _step_views(a, g[group][key], T, rows)
+    for group, key, _ in fixed:
+        a = x.create_group(key)
+        a.attrs["center"] = center[group]
+        _same_every_step(a, g[group][key], T)
+
+
+def _same_every_step(group, src, T):
+    for k in range(T):
+        group[str(k)] = src          # hard links: one dataset for every step
 
 
 def _string_attr(g, key, value):
@@ -172,16 +186,20 @@ def write_vtkhdf(h5path, out=None):
             root.attrs["Version"] = np.array(VERSION, dtype=np.int64)
             _string_attr(root, "Type", "PartitionedDataSetCollection")
             assembly = root.create_group("Assembly", track_order=True)
+            fixed_s = [("PointData", k, f[f"structure/{k}"][:]) for k in ("n0", "area")
+                       if f"structure/{k}" in f]
+            fixed_f = [("CellData", key, f[f"fluid/{k}"][:])
+                       for k, key in (("nc", "nc"), ("area", "element_area")) if f"fluid/{k}" in f]
             _block(root, "structure", 0, times, f["structure/x0"][:], cells,
                    {"u": f["structure/u"], "v": f["structure/v"]}, pf if same else {},
-                   u=f["structure/u"])
+                   u=f["structure/u"], fixed=fixed_s + (fixed_f if same else []))
             assembly["structure"] = h5py.SoftLink("/VTKHDF/structure")
             if pf and not same:
                 if "fluid/cells" in f and "fluid/nodes" in f:
                     nodes, cells = f["fluid/nodes"][:], f["fluid/cells"][:]
                 else:                            # the element centroids, one vertex each
                     nodes, cells = f["fluid/xc"][:], None
-                _block(root, "fluid", 1, times, nodes, cells, {}, pf)
+                _block(root, "fluid", 1, times, nodes, cells, {}, pf, fixed=fixed_f)
                 assembly["fluid"] = h5py.SoftLink("/VTKHDF/fluid")
     tmp.replace(out)
     return out

@@ -59,7 +59,9 @@ def _fields(h5):
         out = {"t": f["time"][:], "x0": f["structure/x0"][:], "u": f["structure/u"][:T],
                "v": f["structure/v"][:T], "cells": f["structure/cells"][:],
                "p": {k: f[f"fluid/{k}"][:T] for k in ("p", "p_inc", "p_sca") if f"fluid/{k}" in f},
-               "same": bool(f.attrs["same_mesh"])}
+               "same": bool(f.attrs["same_mesh"]),
+               "fixed_points": {k: f[f"structure/{k}"][:] for k in ("n0", "area")},
+               "fixed_cells": {"nc": f["fluid/nc"][:], "element_area": f["fluid/area"][:]}}
         if "fluid/nodes" in f:
             out["fluid_nodes"], out["fluid_cells"] = f["fluid/nodes"][:], f["fluid/cells"][:]
     return out
@@ -122,10 +124,18 @@ def _check_structure(blk, x0, u, v, p, k):
         np.testing.assert_array_equal(np.asarray(blk["cell_data"][key]), a[k])
 
 
+def _check_fixed(blk, r):
+    """The arrays that do not change: reference normals and areas of points and elements."""
+    for key, a in r["fixed_points"].items():
+        np.testing.assert_array_equal(np.asarray(blk["point_data"][key]), a)
+    for key, a in r["fixed_cells"].items():
+        np.testing.assert_array_equal(np.asarray(blk["cell_data"][key]), a)
+
+
 def test_vtk_reads_vtkhdf(short_run):
     """The vtk wheel's vtkHDFReader gives every recorded step with its time, the structure at its
     current position x0 + u(t) (so a late step differs from step 0 by the recorded displacement
-    change), u and v at the points and p, p_inc, p_sca on the cells."""
+    change), u, v, n0, area at the points and p, p_inc, p_sca, nc, element_area on the cells."""
     out, summary = short_run
     assert summary["vtkhdf"] == str(out / "results.vtkhdf")
     r = _fields(out / "results.h5")
@@ -138,8 +148,10 @@ def test_vtk_reads_vtkhdf(short_run):
         blk = got["steps"][k]["structure"]
         assert blk["points"].shape == r["x0"].shape
         assert len(blk["types"]) == len(r["cells"])
-        assert set(blk["cell_data"]) == {"p", "p_inc", "p_sca"}
+        assert set(blk["point_data"]) == {"u", "v", "n0", "area"}
+        assert set(blk["cell_data"]) == {"p", "p_inc", "p_sca", "nc", "element_area"}
         _check_structure(blk, r["x0"], r["u"], r["v"], r["p"], k)
+        _check_fixed(blk, r)
     moved = got["steps"][-1]["structure"]["points"] - got["steps"][0]["structure"]["points"]
     assert np.abs(moved).max() > 1e-7        # the shell has moved (and by exactly u(T) - u(0))
     np.testing.assert_allclose(moved, r["u"][-1] - r["u"][0], rtol=0, atol=1e-15)
@@ -157,9 +169,10 @@ def test_paraview_default_reader_opens_xdmf(short_run, tmp_path):
     for k, step in enumerate(got["steps"]):
         (blk,) = step                          # one grid: the fluid shares the structure mesh
         assert blk["n_points"] == len(r["x0"]) and blk["n_cells"] == len(r["cells"])
-        assert set(blk["point_data"]) == {"u", "v"}
-        assert set(blk["cell_data"]) == {"p", "p_inc", "p_sca"}
+        assert set(blk["point_data"]) == {"u", "v", "n0", "area"}
+        assert set(blk["cell_data"]) == {"p", "p_inc", "p_sca", "nc", "element_area"}
         _check_structure(blk, r["x0"], r["u"], r["v"], r["p"], k)
+        _check_fixed(blk, r)
     assert np.abs(r["u"][-1]).max() > 1e-7
 
 
@@ -176,6 +189,7 @@ def test_paraview_default_reader_opens_vtkhdf(short_run, tmp_path):
     for k, step in enumerate(got["steps"]):
         assert [b["name"] for b in step] == ["structure"]
         _check_structure(step[0], r["x0"], r["u"], r["v"], r["p"], k)
+        _check_fixed(step[0], r)
 
 
 def test_probes_csv(short_run):
