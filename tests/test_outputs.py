@@ -124,6 +124,14 @@ def _check_structure(blk, x0, u, v, p, k):
         np.testing.assert_array_equal(np.asarray(blk["cell_data"][key]), a[k])
 
 
+def _check_fluid(blk, points, p, k):
+    """A reader's separate fluid block at step k: fixed points, the pressures on its cells."""
+    np.testing.assert_array_equal(np.asarray(blk["points"]), points)
+    assert set(blk["cell_data"]) == set(p)
+    for key, a in p.items():
+        np.testing.assert_array_equal(np.asarray(blk["cell_data"][key]), a[k])
+
+
 def _check_fixed(blk, r):
     """The arrays that do not change: reference normals and areas of points and elements."""
     for key, a in r["fixed_points"].items():
@@ -248,11 +256,9 @@ def test_vtk_reads_separate_fluid_block(two_meshes):
         _check_structure(s, d["x0"], d["u"], d["v"], {}, k)
         assert s["cell_data"] == {}
         assert s["types"].tolist() == [9, 5] and s["conn"].tolist() == [0, 1, 2, 3, 1, 4, 2]
-        np.testing.assert_array_equal(f["points"], d["nodes_f"])
         assert f["types"].tolist() == [5, 5] and f["conn"].tolist() == [0, 1, 2, 0, 2, 3]
-        assert set(f["cell_data"]) == set(d["p"]) and f["point_data"] == {}
-        for key, a in d["p"].items():
-            np.testing.assert_array_equal(f["cell_data"][key], a[k])
+        assert f["point_data"] == {}
+        _check_fluid(f, d["nodes_f"], d["p"], k)
 
 
 def test_paraview_reads_separate_fluid_block(two_meshes, tmp_path):
@@ -265,10 +271,8 @@ def test_paraview_reads_separate_fluid_block(two_meshes, tmp_path):
         s, f = step                            # unnamed pieces, in the file's order
         assert s["n_cells"] == 2 and set(s["point_data"]) == {"u", "v"} and s["cell_data"] == {}
         _check_structure(s, d["x0"], d["u"], d["v"], {}, k)
-        assert f["point_data"] == {} and set(f["cell_data"]) == set(d["p"])
-        np.testing.assert_array_equal(f["points"], d["nodes_f"])
-        for key, a in d["p"].items():
-            np.testing.assert_array_equal(f["cell_data"][key], a[k])
+        assert f["point_data"] == {}
+        _check_fluid(f, d["nodes_f"], d["p"], k)
 
 
 @pytest.fixture
@@ -297,8 +301,7 @@ def test_vtk_reads_units_without_mesh(meshless):
         s, f = step["structure"], step["fluid"]
         _check_structure(s, d["x0"], d["u"], d["v"], {}, k)
         assert s["types"].tolist() == [1] * len(d["x0"]) and f["types"].tolist() == [1] * len(d["xc"])
-        np.testing.assert_array_equal(f["points"], d["xc"])
-        np.testing.assert_array_equal(f["cell_data"]["p"], d["p"][k])
+        _check_fluid(f, d["xc"], {"p": d["p"]}, k)
 
 
 def test_paraview_reads_units_without_mesh(meshless, tmp_path):
@@ -308,8 +311,7 @@ def test_paraview_reads_units_without_mesh(meshless, tmp_path):
     for k, (s, f) in enumerate(got["steps"]):
         assert s["n_cells"] == len(d["x0"]) and f["n_cells"] == len(d["xc"])
         _check_structure(s, d["x0"], d["u"], d["v"], {}, k)
-        np.testing.assert_array_equal(f["points"], d["xc"])
-        np.testing.assert_array_equal(f["cell_data"]["p"], d["p"][k])
+        _check_fluid(f, d["xc"], {"p": d["p"]}, k)
 
 
 def test_interrupted_run_writes_viewer_files(tmp_path, fmu_cache, monkeypatch):
