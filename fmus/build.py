@@ -132,14 +132,100 @@ def build_fmu(kind_name: str, mesh: SurfaceMesh, cache_dir, *, config: dict | No
             sys.path[:] = old_path
             for mod in [m for m in sys.modules if m == ident or m.startswith(ident + "_pkg")]:
                 del sys.modules[mod]
-        _deflate(built, target)
+        _deflate(built, target, kind)
     return target
 
 
-def _deflate(src: Path, dst: Path) -> None:
-    """Re-zip with deflate (pythonfmu writes stored entries), atomically."""
+def _deflate(src: Path, dst: Path, kind: UnitKind) -> None:
+    """Re-zip with deflate (pythonfmu writes stored entries) adding documentation/index.html
+    (written from the built model description), atomically."""
     tmp = dst.with_suffix(".fmu.part")
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+        names = zin.namelist()
         for item in zin.infolist():
             zout.writestr(item.filename, zin.read(item.filename))
+        zout.writestr("documentation/index.html",
+                      documentation(kind, zin.read("modelDescription.xml"), names))
     tmp.replace(dst)
+
+
+def documentation(kind: UnitKind, model_description: bytes, names) -> str:
+    """documentation/index.html of an FMU of ``kind``: what the unit is, its parameters (from the
+    model description), contract version, default experiment, host requirements and how to run it
+    in fmpy, libcosim and a JVM host. ``names``: the FMU's file names (for the platforms)."""
+    from html import escape
+    from xml.etree import ElementTree
+
+    from interface import contract
+    from interface.describe import default_experiment, parameter_html, parameters
+
+    root = ElementTree.fromstring(model_description)
+    ident = root.find("CoSimulation").get("modelIdentifier")
+    spec = contract.ROLES[kind.role]
+    count = root.find(f"ModelVariables/ScalarVariable[@name='{spec.count}']/Integer")
+    n = count.get("start") if count is not None else "?"
+    de = default_experiment(root) or {}
+    platforms = sorted({nm.split("/")[1] for nm in names
+                        if nm.startswith("binaries/") and nm.count("/") >= 2 and not nm.endswith("/")})
+    numba = ("<li><code>numba</code> (optional, &ge; 0.60): the time loop's parallel kernels; "
+             "without it the unit runs the same equations with numpy/scipy, slower, and logs a "
+             "warning at instantiation</li>" if kind.name == "sph_shell" else "")
+    items = "points (particles)" if kind.role == "structure" else "elements (panels)"
+    fname = f"{ident}.fmu"
+    stop, step = de.get("stopTime", 1.0), de.get("stepSize", 1e-3)
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{escape(ident)}</title>
+<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
+table{{border-collapse:collapse}}td,th{{border:1px solid #aaa;padding:2px 6px;text-align:left}}
+pre{{background:#f4f4f4;padding:.5em}}</style></head><body>
+<h1>{escape(ident)}</h1>
+<p>{escape(root.get("description", ""))}.</p>
+<p>An FMI 2.0 Co-Simulation FMU of the <b>{kind.role}</b> role of the undex-cosim contract,
+version <b>{contract.CONTRACT_VERSION}</b> (variable names, units, frames and signs: the contract's
+<code>CONTRACT.md</code> in the undex-cosim repository; a copy of the contract's code is in
+<code>resources/{escape(ident)}_pkg/interface_contract.py</code>). Its mesh ({escape(n)} {items}) is
+baked in: <code>resources/mesh.npz</code>. SI units, one global Cartesian frame; normals point
+from the structure into the fluid; pressure is positive in compression.</p>
+
+<h2>Parameters</h2>
+<p>Causality parameter, variability fixed: set them before initialization. A name with
+<code>[k]</code> is a vector of k values <code>name[1]..name[k]</code> (x, y, z).</p>
+{parameter_html(parameters(root))}
+
+<h2>Default experiment</h2>
+<p>startTime {de.get("startTime", 0.0):g} s, stopTime {stop:g} s, stepSize {step:g} s
+(used by hosts that run the FMU alone; a co-simulation master sets its own).</p>
+
+<h2>Host requirements</h2>
+<ul>
+<li>Platforms with binaries: {escape(", ".join(platforms) or "none")}.</li>
+<li>The FMU is written in Python (pythonfmu): the host needs a Python 3 interpreter
+(the FMU was built with {sys.version_info.major}.{sys.version_info.minor}; its shared library
+must be found, e.g. on <code>PATH</code>/<code>LD_LIBRARY_PATH</code>) with the packages
+<code>pythonfmu</code> (0.7.0), <code>numpy</code> and <code>scipy</code>.</li>
+{numba}
+<li>The master must instantiate the FMU with its resource location (all FMI hosts do) and call
+<code>fmi2SetupExperiment</code> before initialization.</li>
+<li>canGetAndSetFMUstate and canSerializeFMUstate: yes (state saved with pickle).</li>
+</ul>
+
+<h2>Running it</h2>
+<h3>fmpy</h3>
+<pre>fmpy info {escape(fname)}
+fmpy simulate {escape(fname)} --stop-time {stop:g} --output-interval {step:g}</pre>
+<pre>from fmpy import simulate_fmu
+result = simulate_fmu("{escape(fname)}", stop_time={stop:g}, output_interval={step:g})</pre>
+<h3>libcosim (libcosimpy)</h3>
+<pre>from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimSlave import CosimLocalSlave
+ex = CosimExecution.from_step_size(step_size={round(step * 1e9)})   # ns
+ex.add_local_slave(CosimLocalSlave(fmu_path="{escape(fname)}", instance_name="{kind.role}"))
+ex.simulate_until(target_time={round(stop * 1e9)})                   # ns</pre>
+<h3>A JVM host (FMI4j)</h3>
+<pre>Fmu.from(new File("{escape(fname)}")).asCoSimulationFmu().newInstance() // fmi4j-import
+    .simpleSetup()            // setup experiment, enter and exit initialization
+// then instance.doStep(t, {step:g}) per step; read outputs by value reference</pre>
+<p>The JVM loads the FMU's shared library into its own process, which then starts the
+embedded Python interpreter: the Python requirements above apply.</p>
+</body></html>
+"""

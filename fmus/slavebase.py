@@ -27,7 +27,7 @@ from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 try:  # inside a built FMU the contract is bundled next to this module
@@ -42,7 +42,9 @@ from .geometry.mesh import SurfaceMesh
 class Param:
     """An FMI parameter of a unit (causality parameter, variability fixed).
 
-    ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer" or "String".
+    ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer" or "String";
+    ``choices`` the allowed values of a String or a 0/1 flag (model description:
+    ``VendorAnnotations/Tool[@name="undex-cosim"]/Parameter/@allowed``, see ``undex params``).
     """
 
     name: str
@@ -50,6 +52,12 @@ class Param:
     unit: str
     description: str
     kind: str = "Real"
+    choices: tuple = ()
+
+
+def flag(name: str, start: float, description: str) -> Param:
+    """A 0/1 switch (a Real parameter: > 0.5 is on)."""
+    return Param(name, float(start), "1", description, choices=(0, 1))
 
 
 def vector_params(name: str, default, unit: str, what: str) -> tuple[Param, ...]:
@@ -406,8 +414,27 @@ class UnitSlave(Fmi2Slave):
             self.solver.set_state(state["solver"])
 
     # --- model description: units, InitialUnknowns (pythonfmu 0.7 writes neither) ----------------------
+    def experiment(self) -> tuple[float, float]:
+        """(stopTime, stepSize) s of the model description's DefaultExperiment (startTime 0), for
+        hosts that run the FMU alone (``fmpy simulate``). Fluids: the incident wave crosses the
+        body (bounding-box diagonal L at the sound speed c) and decays for five decay constants,
+        stop = t0 + L/c + 5 theta, in steps of min(h/c, theta/100) (h = smallest cell's square
+        root of area: the front crosses a cell in no less than a step). Structures override it."""
+        m = self.mesh
+        c = float(self.fields["c"][0]) if "c" in self.fields else self.field_defaults["c"]
+        L = float(np.linalg.norm(np.ptp(m.points, axis=0)))
+        h = float(np.sqrt(m.cell_areas().min()))
+        theta = self.param("theta") if "theta" in self.param_index else 0.0
+        t0 = self.param("t0") if "t0" in self.param_index else 0.0
+        step = min(h / c, theta / 100.0) if theta > 0 else h / c
+        return max(t0, 0.0) + L / c + 5.0 * theta, step
+
     def to_xml(self, model_options=dict()):
         self._register_reals()
+        stop, step = self.experiment()
+        step = float(f"{step:.2g}")
+        stop = float(f"{max(1, round(stop / step)) * step:.6g}")     # a whole number of steps
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=stop, step_size=step)
         root = super().to_xml(model_options)
         units = sorted({u for (_n, _c, _v, u, _d) in self._defs})
         ud = Element("UnitDefinitions")
@@ -420,10 +447,18 @@ class UnitSlave(Fmi2Slave):
         variables = root.find("ModelVariables")
         for sv, (_n, _c, _v, unit, desc) in zip(variables, self._defs):
             sv.find("Real").set("unit", unit)
-        if self.config.get("describe_variables", True):
-            for sv, (_n, _c, _v, unit, desc) in zip(variables, self._defs):
-                if desc and "[" not in sv.get("name"):
+        if self.config.get("describe_variables", True):    # not per item: a field's name says it
+            for sv, (_n, caus, _v, unit, desc) in zip(variables, self._defs):
+                if desc and ("[" not in sv.get("name") or caus == "parameter"):
                     sv.set("description", desc)
+        vendor = Element("VendorAnnotations")      # FMI 2.0: just before ModelVariables
+        tool = SubElement(vendor, "Tool", name="undex-cosim")
+        SubElement(tool, "Contract", version=contract.CONTRACT_VERSION, role=self.role)
+        for prm in self.parameters:
+            if prm.choices:
+                SubElement(tool, "Parameter", name=prm.name,
+                           allowed="|".join(str(c) for c in prm.choices))
+        root.insert(list(root).index(variables), vendor)
         structure = root.find("ModelStructure")
         outputs = [i for i, sv in enumerate(variables, start=1)
                    if (sv.get("causality") == "output" and sv.get("variability") != "constant")

@@ -29,8 +29,9 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from fmus.geometry.generators import CASE_GENERATORS
+
 OURS = {"structure": ("rigid_body", "sph_shell"), "fluid": ("plane_wave", "daa_fluid")}
-GENERATORS = ("plate", "sphere", "capped_cylinder", "cylinder")
 
 
 class CaseError(ValueError):
@@ -220,8 +221,8 @@ def _parse_mesh(path, where, spec, base):
         r.finish()
         return out
     gen = r.get("generator", str, expected="a mesh generator name or a 'file'",
-                check=lambda g: None if g in GENERATORS else
-                f"unknown generator {g!r} (expected one of {', '.join(GENERATORS)})")
+                check=lambda g: None if g in CASE_GENERATORS else
+                f"unknown generator {g!r} (expected one of {', '.join(CASE_GENERATORS)})")
     out = {"generator": gen}
     for k, v in spec.items():
         if k == "generator":
@@ -231,9 +232,9 @@ def _parse_mesh(path, where, spec, base):
             msg = _vec3(v)
             if msg:
                 raise r.err(k, msg)
-        elif isinstance(v, bool) or not isinstance(v, (int, float, str)):
-            raise r.err(k, f"expected a number, string or 3-vector, got {v!r}")
-        elif isinstance(v, (int, float)) and k not in ("center",) and v <= 0:
+        elif not isinstance(v, (int, float, str)):     # bool is an int: a flag such as capped
+            raise r.err(k, f"expected a number, string, flag or 3-vector, got {v!r}")
+        elif isinstance(v, (int, float)) and not isinstance(v, bool) and k not in ("center",) and v <= 0:
             raise r.err(k, f"expected a number > 0, got {v!r}")
         out[k] = v
     return out

@@ -1,4 +1,4 @@
-"""Command line: ``undex run|build|check|cases`` (also ``python -m orchestrator``).
+"""Command line: ``undex run|build|check|cases|params|generators`` (also ``python -m orchestrator``).
 
 Exit codes: 0 success; 1 a unit failed during the run (results so far are saved); 2 bad input
 (case file, FMU, mesh, parameter: the message names it); 130 interrupted.
@@ -13,6 +13,7 @@ DEFAULT_CASE = "paper_5_1_longitudinal"
 
 def _parser():
     ap = argparse.ArgumentParser(prog="undex", description=__doc__.splitlines()[0])
+    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="build the FMUs a case needs and run it")
     r.add_argument("case", nargs="?", default=DEFAULT_CASE,
@@ -30,7 +31,81 @@ def _parser():
     c.add_argument("fmu")
     c.add_argument("--role", required=True, choices=["structure", "fluid"])
     sub.add_parser("cases", help="list the shipped cases")
+    pa = sub.add_parser("params", help="list a unit's parameters (SI unit, default, allowed values) "
+                        "from its model description")
+    pa.add_argument("unit", help="one of our units (rigid_body, sph_shell, plane_wave, daa_fluid) "
+                    "or an .fmu file")
+    pa.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    pa.add_argument("--cache", help="FMU cache folder (our units are built there once)")
+    g = sub.add_parser("generators", help="list the mesh generators of [*.mesh] and their keys")
+    g.add_argument("--json", action="store_true", help="print JSON instead of a table")
     return ap
+
+
+def _version() -> str:
+    """The installed package's version (its metadata, from pyproject.toml)."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("undex-cosim")
+    except PackageNotFoundError:
+        return "unknown (undex-cosim is not installed; run pip install .)"
+
+
+def _params(args) -> int:
+    """``undex params UNIT|X.fmu``: the parameters declared by the unit's model description."""
+    from pathlib import Path
+
+    from interface.describe import describe_fmu, parameter_table, to_json
+    from .run import unit_reference_fmu
+
+    if args.unit.lower().endswith(".fmu") or Path(args.unit).exists():
+        path = Path(args.unit)
+    else:
+        path = unit_reference_fmu(args.unit, args.cache)
+    try:
+        info = describe_fmu(path)
+    except ValueError as exc:            # not a zip / no modelDescription.xml: names the file
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(to_json(info))
+        return 0
+    what = f" ({info['role']}, contract {info['contract']})" if info["role"] else ""
+    print(f"{args.unit}: {info['model_name']}{what}")
+    if info["description"]:
+        print(info["description"])
+    print()
+    print(parameter_table(info["parameters"]) if info["parameters"] else "no parameters")
+    print("\nIn a case: [structure|fluid] parameters = { name = value, ... } (a [k] name takes a "
+          "list of k numbers).")
+    return 0
+
+
+def _generators(args) -> int:
+    """``undex generators``: every case mesh generator, its keys, defaults and meaning."""
+    import json
+
+    from fmus.geometry.generators import CASE_GENERATORS, REQUIRED, generator_keys, generator_summary
+
+    fmt = lambda d: ("(required)" if d is REQUIRED else "auto" if d is None
+                     else json.dumps(list(d) if isinstance(d, tuple) else d))
+    if args.json:
+        print(json.dumps({g: {"description": generator_summary(g),
+                              "keys": {k: {"default": None if d is REQUIRED else d,
+                                           "required": d is REQUIRED, "description": t}
+                                       for k, d, t in generator_keys(g)}}
+                          for g in CASE_GENERATORS}, indent=1))
+        return 0
+    for g in CASE_GENERATORS:
+        keys = generator_keys(g)
+        print(f"{g}: {generator_summary(g)}")
+        w = max(len(k) for k, _d, _t in keys)
+        wd = max(len(fmt(d)) for _k, d, _t in keys)
+        for k, d, t in keys:
+            print(f"  {k:{w}s}  {fmt(d):{wd}s}  {t}")
+        print()
+    print('In a case: mesh = { generator = "sphere", radius = 1.0, n_cells_target = 600 }')
+    return 0
 
 
 def main(argv=None) -> int:
@@ -46,6 +121,10 @@ def main(argv=None) -> int:
             rep = check_fmu(args.fmu, args.role)
             print(rep.text())
             return 0 if rep.ok else 2
+        if args.cmd == "params":
+            return _params(args)
+        if args.cmd == "generators":
+            return _generators(args)
         if args.cmd == "cases":
             from .case import load_case, shipped_cases
             for name, path in sorted(shipped_cases().items()):

@@ -44,13 +44,12 @@ def make_mesh(spec: dict, where: str):
             raise CaseError(f"{where}: {spec['file']}: {exc}") from None
         return mesh
     kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in spec.items() if k != "generator"}
-    fn = getattr(generators, spec["generator"])
+    name = spec["generator"]
     try:
-        return fn(**kw)
-    except TypeError as exc:
-        raise CaseError(f"{where}: generator {spec['generator']!r}: {exc}") from None
-    except ValueError as exc:
-        raise CaseError(f"{where}: generator {spec['generator']!r}: {exc}") from None
+        generators.check_generator_keys(name, kw)
+        return getattr(generators, name)(**kw)
+    except (TypeError, ValueError) as exc:
+        raise CaseError(f"{where}: generator {name!r}: {exc}") from None
 
 
 def build_case(case: Case, cache=None, *, force=False) -> dict[str, Path]:
@@ -78,7 +77,34 @@ def build_case(case: Case, cache=None, *, force=False) -> dict[str, Path]:
                 raise CaseError(f"{case.path}: [fluid.mesh]: {src}: {exc}") from None
         meshes[spec.role] = mesh
         paths[spec.role] = build_fmu(spec.unit, mesh, cache, config=spec.config, force=force)
+    for spec in (case.structure, case.fluid):   # misspelt parameters before any run
+        check_parameters(paths[spec.role], spec.role, spec.parameters,
+                         f"{case.path}: [{spec.role}.parameters]")
     return paths
+
+
+def check_parameters(path, role: str, params: dict, where: str) -> None:
+    """CaseError unless every case parameter names a parameter of the FMU at ``path`` with a value
+    of its type (read from its model description, no instantiation)."""
+    from .fmu import read_model_info
+
+    try:
+        md = read_model_info(path)
+    except UnitError as exc:
+        raise CaseError(f"{where}: {exc}") from None
+    parameter_values(md.variables, f"{role} FMU {Path(path).name} ({md.modelName})", params, where)
+
+
+def unit_reference_fmu(unit: str, cache=None, *, force: bool = False) -> Path:
+    """An FMU of our ``unit`` on a 1 m x 1 m two-cell plate (built once into ``cache``): its model
+    description declares the unit's parameters, which do not depend on the mesh."""
+    from fmus.build import UNITS, build_fmu
+    from fmus.geometry.generators import plate
+
+    if unit not in UNITS:
+        raise CaseError(f"unknown unit {unit!r}; ours are: {', '.join(UNITS)} (or give an .fmu file)")
+    cache = Path(cache) if cache else default_cache()
+    return build_fmu(unit, plate(1.0, 1.0, 2, 1, normal=(-1.0, 0.0, 0.0)), cache, force=force)
 
 
 def mesh_source(case: Case, spec) -> str:
@@ -119,16 +145,23 @@ def check_units(paths: dict[str, Path], cache=None) -> None:
 
 def fmi_parameters(unit: Unit, params: dict, where: str) -> dict:
     """Case parameters -> FMI names (lists expand to name[1..k]); unknown names are errors."""
+    return parameter_values(unit.vars, unit.label, params, where)
+
+
+def parameter_values(variables: dict, label: str, params: dict, where: str) -> dict:
+    """Case parameters -> {FMI name: value} against an FMU's variables (``ModelInfo.variables``):
+    lists expand to name[1..k]; a name that is not a parameter, or a value of the wrong type, is a
+    CaseError naming ``where`` (file and table), the key and the valid names."""
     out = {}
-    avail = sorted(n for n, v in unit.vars.items() if v.causality == "parameter")
+    avail = sorted(n for n, v in variables.items() if v.causality == "parameter")
     for k, v in params.items():
         items = [(f"{k}[{i}]", x) for i, x in enumerate(v, 1)] if isinstance(v, list) else [(k, v)]
         for name, x in items:
-            var = unit.vars.get(name)
+            var = variables.get(name)
             if var is None or var.causality != "parameter":
                 shown = ", ".join(sorted({a.split("[")[0] for a in avail})) or "none"
-                raise CaseError(f"{where}: {k}: {unit.label} has no parameter {name!r} "
-                                f"(its parameters: {shown})")
+                raise CaseError(f"{where}: {k}: {label} has no parameter {name!r} "
+                                f"(its parameters: {shown}; see `undex params`)")
             if isinstance(x, str) != (var.type == "String"):
                 raise CaseError(f"{where}: {k}: expected a {var.type} value for {name!r}, got {x!r}")
             out[name] = x

@@ -19,7 +19,8 @@ import numpy as np
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
 _daa = import_module(_pkg + ".daa_fluid.daa")
-IncidentWave = import_module(_pkg + ".daa_fluid.incident").IncidentWave
+_incident = import_module(_pkg + ".daa_fluid.incident")
+IncidentWave = _incident.IncidentWave
 Param = _base.Param
 
 
@@ -32,24 +33,29 @@ class DAAFluidSlave(_base.UnitSlave):
     outputs = {"p": "p", "p_inc": "p_inc", "p_sca": "p_sca", "cavitating": "cavitating",
                "W_fluid": "work"}
     parameters = (
-        Param("order", "daa2c", "", "pwa | vma | daa1 | daa2 (paper eq. 20) | daa2c (curvature-corrected, passive)",
-              kind="String"),
+        Param("order", "daa2c", "", "fluid model: pwa (plane wave), vma (virtual mass), daa1, daa2 (paper eq. 20), "
+              "daa2c (curvature-corrected, passive)",
+              kind="String", choices=("pwa", "vma", "daa1", "daa2", "daa2c")),
         Param("substeps", 1, "", "fluid sub-steps per communication step", kind="Integer"),
-        Param("front", "plane", "", "incident front: plane | spherical", kind="String"),
-        Param("history", "exponential", "", "exponential | charge | table", kind="String"),
-        Param("explosive", "TNT", "", "explosive of the similitude laws (history = charge)", kind="String"),
+        Param("front", "plane", "", "incident front: plane | spherical", kind="String",
+              choices=("plane", "spherical")),
+        Param("history", "exponential", "", "incident pressure history: exponential (P0, theta) | "
+              "charge (similitude laws of W, explosive) | table (config.pressure_table)",
+              kind="String", choices=("exponential", "charge", "table")),
+        Param("explosive", "TNT", "", "explosive of the similitude laws (history = charge)",
+              kind="String", choices=tuple(_incident.load_explosives())),
         *_base.PLANE_WAVE_PARAMS,
         Param("W", 1.0, "kg", "charge mass (history = charge)"),
         *_vec("charge", (-1.0, 0.0, 0.0), "m", "charge (source) point"),
-        Param("afterflow", 1.0, "1", "1 = afterflow velocity term for spherical waves"),
-        Param("free_surface", 0.0, "1", "1 = free-surface image (surface cutoff)"),
+        _base.flag("afterflow", 1.0, "1 = afterflow velocity term for spherical waves"),
+        _base.flag("free_surface", 0.0, "1 = free-surface image (surface cutoff)"),
         *_vec("surface_point", (0.0, 0.0, 10.0), "m", "a point of the free surface"),
         *_vec("surface_normal", (0.0, 0.0, 1.0), "1", "upward free-surface normal"),
-        Param("cavitation", 0.0, "1", "1 = cavitation floor on the total absolute pressure"),
+        _base.flag("cavitation", 0.0, "1 = cavitation floor on the total absolute pressure"),
         Param("p_atm", 101325.0, "Pa", "atmospheric pressure"),
         Param("p_vapour", 2300.0, "Pa", "vapour pressure (cavitation floor)"),
         Param("gravity", 9.81, "m/s2", "gravity (hydrostatic pressure below the free surface)"),
-        Param("operator_cache", 1.0, "1", "1 = reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
+        _base.flag("operator_cache", 1.0, "1 = reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
               "(default ~/.cache/undex-cosim/fmus/bem), 0 = always assemble"),
     )
 

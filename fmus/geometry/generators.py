@@ -14,7 +14,11 @@ from .checks import check_closed_oriented
 from .mesh import SurfaceMesh, flip_cells, merge_nodes
 
 __all__ = ["plate", "sphere", "cube_sphere", "icosphere", "capped_cylinder", "cylinder",
-           "capped_cylinder_normals", "frame_from_axis"]
+           "capped_cylinder_normals", "frame_from_axis", "CASE_GENERATORS", "generator_keys",
+           "check_generator_keys"]
+
+#: the generators a case's ``mesh = { generator = ... }`` may name
+CASE_GENERATORS = ("plate", "sphere", "capped_cylinder", "cylinder")
 
 
 # ----------------------------------------------------------------- helpers
@@ -82,7 +86,17 @@ def plate(lx, ly, nx, ny, *, center=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0),
     """Flat lx × ly rectangle (m) of nx × ny equal quads, normal along ``normal`` (the
     wet side). In-plane axes (e1, e2) = ``frame_from_axis(normal)``: for the default
     normal +z, lx runs along x and ly along y. Nodes are numbered i*(ny+1)+j with i
-    along e1 and j along e2."""
+    along e1 and j along e2.
+
+    Keys:
+        lx: side along e1 (m)
+        ly: side along e2 (m)
+        nx: quads along e1
+        ny: quads along e2
+        center: centre of the plate (m)
+        normal: wet-side normal (any length)
+        name: mesh name
+    """
     lx, ly = _positive(lx, "lx"), _positive(ly, "ly")
     nx, ny = _count(nx, "nx"), _count(ny, "ny")
     c = _vec3(center, "center")
@@ -166,7 +180,15 @@ def sphere(radius, n_cells_target, *, center=(0.0, 0.0, 0.0), kind: str = "quad"
     """Closed sphere, normals outward. ``kind="quad"``: equiangular cube-sphere with
     n = max(1, round(sqrt(target/6))) quads per cube edge (6 n² cells);
     ``kind="tri"``: icosphere at the level whose 20·4^L cells is nearest the target in
-    ratio."""
+    ratio.
+
+    Keys:
+        radius: sphere radius (m)
+        n_cells_target: wanted number of cells (the nearest the kind allows is used)
+        center: centre (m)
+        kind: quad (cube-sphere) | tri (icosphere)
+        name: mesh name
+    """
     _positive(radius, "radius")
     target = _count(n_cells_target, "n_cells_target")
     if kind == "quad":
@@ -265,6 +287,15 @@ def capped_cylinder(length, radius, element_size, *, axis=(1.0, 0.0, 0.0),
     ``n_circ`` (a multiple of 4) overrides 4N, e.g. ``capped_cylinder(1.2, 0.1, 0.024,
     n_circ=32)`` gives 1,986 nodes / 1,984 quads, the paper's resolution (1,983 / 1,981).
     Node count: 4N(n_axial + 1) + 2(N + 1)² + 8N(K − 1); cells = nodes − 2.
+
+    Keys:
+        length: length of the cylindrical part, without the caps (m)
+        radius: radius of the cylinder and the caps (m)
+        element_size: target element edge length h (m)
+        axis: direction of the axis (any length)
+        center: middle of the cylindrical part (m)
+        n_circ: quads around (a multiple of 4; default 4 round(π r / (2h)))
+        name: mesh name
     """
     L = _positive(length, "length")
     r = _positive(radius, "radius")
@@ -292,7 +323,18 @@ def cylinder(length, radius, n_circ, n_axial, *, axis=(1.0, 0.0, 0.0), capped: b
     ``center``: n_circ × n_axial quads, normals outward (away from the axis). Open ends
     unless ``capped``; flat caps (n_circ must then be a multiple of 4) are an equiangular
     (n_circ/4)² square patch of half-width r/2 plus conformally spaced rings
-    (``_polar_cap``) out to the rim, normals outward along ±axis."""
+    (``_polar_cap``) out to the rim, normals outward along ±axis.
+
+    Keys:
+        length: length along the axis (m)
+        radius: radius (m)
+        n_circ: quads around (a multiple of 4 when capped)
+        n_axial: quads along the axis
+        axis: direction of the axis (any length)
+        capped: true = closed with flat end caps, false = open ends
+        center: middle of the cylinder (m)
+        name: mesh name
+    """
     L = _positive(length, "length")
     r = _positive(radius, "radius")
     n_circ = _count(n_circ, "n_circ", minimum=3)
@@ -338,3 +380,52 @@ def capped_cylinder_normals(points, length, radius, *, axis=(1.0, 0.0, 0.0),
     if np.any(nv == 0):
         raise ValueError("points: a point lies on the axis inside the cylindrical part (no normal)")
     return v / nv[:, None]
+
+
+# ------------------------------------------------------- case-file interface
+REQUIRED = object()   # marker: a key without default
+
+
+def generator_keys(name: str) -> list[tuple[str, object, str]]:
+    """(key, default or REQUIRED, one-line description) of case generator ``name``, from its
+    signature and the ``Keys:`` block of its docstring."""
+    import inspect
+
+    if name not in CASE_GENERATORS:
+        raise ValueError(f"unknown generator {name!r} (expected one of {', '.join(CASE_GENERATORS)})")
+    fn = globals()[name]
+    doc = inspect.getdoc(fn) or ""
+    text = {}
+    if "Keys:" in doc:
+        for line in doc.split("Keys:", 1)[1].splitlines():
+            key, sep, what = line.strip().partition(": ")
+            if sep:
+                text[key] = what
+    out = []
+    for p in inspect.signature(fn).parameters.values():
+        default = REQUIRED if p.default is inspect.Parameter.empty else p.default
+        out.append((p.name, default, text.get(p.name, "")))
+    return out
+
+
+def generator_summary(name: str) -> str:
+    """First sentence of generator ``name``'s docstring."""
+    import inspect
+
+    doc = " ".join((inspect.getdoc(globals()[name]) or "").split("\n\n")[0].split())
+    return doc.split(". ")[0].rstrip(".").replace("``", "")
+
+
+def check_generator_keys(name: str, keys) -> None:
+    """ValueError naming the unknown or missing keys of generator ``name`` and the valid ones."""
+    spec = generator_keys(name)
+    valid = [k for k, _d, _t in spec]
+    unknown = [k for k in keys if k not in valid]
+    missing = [k for k, d, _t in spec if d is REQUIRED and k not in keys]
+    msgs = []
+    if unknown:
+        msgs.append(f"unknown key{'s' * (len(unknown) > 1)} {', '.join(map(repr, unknown))}")
+    if missing:
+        msgs.append(f"missing key{'s' * (len(missing) > 1)} {', '.join(map(repr, missing))}")
+    if msgs:
+        raise ValueError("; ".join(msgs) + f" (its keys: {', '.join(valid)}; see `undex generators`)")

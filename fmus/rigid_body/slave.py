@@ -20,9 +20,18 @@ class RigidBodySlave(_base.UnitSlave):
     parameters = (
         Param("mass", 0.0, "kg", "total mass; 0 = surface_density * wet area"),
         Param("surface_density", 100.0, "kg/m2", "mass per wet area (used when mass = 0)"),
-        Param("fixed", 0.0, "1", "1 = infinitely heavy (never moves)"),
-        Param("rotational", 0.0, "1", "1 = also integrate rigid rotation"),
+        _base.flag("fixed", 0.0, "1 = infinitely heavy (never moves)"),
+        _base.flag("rotational", 0.0, "1 = also integrate rigid rotation"),
     )
+
+    def experiment(self):
+        """A rigid wall of mass per area m in water answers a pressure wave on the time scale
+        tau = m / (rho c) (Taylor's plate; water: the contract's default rho, c): stop 10 tau in
+        steps of tau/100."""
+        area = float(self.fields["area"].sum())
+        m = self.param("mass") / area if self.param("mass") > 0 else self.param("surface_density")
+        tau = m / (self.field_defaults["rho"] * self.field_defaults["c"])
+        return 10.0 * tau, tau / 100.0
 
     def make_solver(self):
         body = RigidBody(self.fields["x0"], self.fields["n0"], self.fields["area"],

@@ -36,7 +36,8 @@ class SPHShellSlave(_base.UnitSlave):
         Param("sigma_y", 0.0, "Pa", "initial yield stress (0 = elastic)"),
         Param("H", 0.0, "Pa", "linear isotropic hardening modulus"),
         Param("n_layers", 5, "", "through-thickness integration points", kind="Integer"),
-        Param("stress_points", "two_per_cell", "", "two_per_cell | cell_centre", kind="String"),
+        Param("stress_points", "two_per_cell", "", "stress-point layout: two_per_cell | cell_centre",
+              kind="String", choices=("two_per_cell", "cell_centre")),
         Param("support", 2.0, "1", "MLS support radius / particle spacing"),
         Param("hourglass", 0.0, "1", "hourglass penalty (cell_centre layout)"),
         Param("shear_stabilization", 0.0, "1",
@@ -45,6 +46,14 @@ class SPHShellSlave(_base.UnitSlave):
         Param("damping", 0.0, "1/s", "mass-proportional damping"),
         Param("safety", 0.8, "1", "fraction of the stable time step used"),
     )
+
+    def experiment(self):
+        """The plate (membrane) wave, c_p = sqrt(E / (rho (1 - nu^2))), crosses the body (bounding
+        box diagonal L) twice: stop 2 L / c_p, in steps of h / c_p (h = smallest cell's square
+        root of area; the shell sub-steps to its own stable step inside any communication step)."""
+        cp = np.sqrt(self.param("E") / (self.param("density") * (1.0 - self.param("nu") ** 2)))
+        L = float(np.linalg.norm(np.ptp(self.mesh.points, axis=0)))
+        return 2.0 * L / cp, float(np.sqrt(self.mesh.cell_areas().min())) / cp
 
     def _supports(self):
         out = []

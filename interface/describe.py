@@ -1,0 +1,157 @@
+"""What an FMU declares about itself, from its modelDescription.xml alone: its parameters (name,
+type, unit, default, allowed values, description) and its DefaultExperiment. Standard library
+only, like ``check.py``: works on any FMI 2.0 FMU, ours or a third party's.
+
+Allowed values come from the model description: an Enumeration's items, a Boolean's true|false,
+and for our FMUs the ``VendorAnnotations/Tool[@name="undex-cosim"]/Parameter/@allowed`` lists
+(String parameters and 0/1 flags, which FMI 2.0 cannot express in the variable itself).
+Vector parameters ``name[1]..name[k]`` are listed as one entry ``name`` with a list default.
+"""
+from __future__ import annotations
+
+import html
+import json
+import re
+from dataclasses import asdict, dataclass
+
+from .check import read_model_description
+
+TOOL = "undex-cosim"
+_VECTOR = re.compile(r"^(.+)\[(\d+)\]$")
+
+
+@dataclass
+class ParamInfo:
+    """One parameter as a case file sets it (``size`` > 1: a list of that many values)."""
+
+    name: str
+    type: str
+    unit: str
+    default: object
+    allowed: list
+    description: str
+    size: int = 1
+
+
+def _value(typ: str, text):
+    if text is None:
+        return None
+    if typ == "Real":
+        return float(text)
+    if typ in ("Integer", "Enumeration"):
+        return int(text)
+    if typ == "Boolean":
+        return text in ("true", "1")
+    return text
+
+
+def _number(text: str):
+    try:
+        x = float(text)
+    except ValueError:
+        return text
+    return int(x) if x.is_integer() and "." not in text else x
+
+
+def parameters(root) -> list[ParamInfo]:
+    """The parameters (causality "parameter") of a parsed model description, in its order."""
+    units = {}
+    for t in root.iterfind("TypeDefinitions/SimpleType"):
+        e = next(iter(t), None)
+        if e is not None:
+            units[t.get("name")] = (e.get("unit", ""),
+                                    [i.get("name") for i in e.iterfind("Item")])
+    allowed = {}
+    for p in root.iterfind(f"VendorAnnotations/Tool[@name='{TOOL}']/Parameter"):
+        allowed[p.get("name")] = [_number(x) for x in p.get("allowed", "").split("|") if x]
+    out: list[ParamInfo] = []
+    vectors: dict[str, ParamInfo] = {}
+    for sv in root.iterfind("ModelVariables/ScalarVariable"):
+        if sv.get("causality") != "parameter":
+            continue
+        typ_el = next((c for c in sv if c.tag in ("Real", "Integer", "Boolean", "String",
+                                                  "Enumeration")), None)
+        if typ_el is None:
+            continue
+        typ, name = typ_el.tag, sv.get("name")
+        declared_unit, items = units.get(typ_el.get("declaredType"), ("", []))
+        unit = typ_el.get("unit") or declared_unit
+        ok = allowed.get(name) or (items if typ == "Enumeration" else
+                                   [True, False] if typ == "Boolean" else [])
+        default = _value(typ, typ_el.get("start"))
+        desc = " ".join((sv.get("description") or "").split())
+        m = _VECTOR.match(name)
+        if m and typ == "Real":
+            base = m.group(1)
+            v = vectors.get(base)
+            if v is None:
+                desc = re.sub(r", [xyz]$", "", desc)     # our vector parameters' component suffix
+                v = vectors[base] = ParamInfo(base, typ, unit, [], ok, desc, 0)
+                out.append(v)
+            v.default.append(default)
+            v.size += 1
+            continue
+        out.append(ParamInfo(name, typ, unit, default, ok, desc))
+    return out
+
+
+def default_experiment(root) -> dict | None:
+    """{startTime, stopTime, stepSize, tolerance} (floats, absent keys omitted) or None."""
+    de = root.find("DefaultExperiment")
+    if de is None:
+        return None
+    return {k: float(v) for k, v in de.attrib.items()
+            if k in ("startTime", "stopTime", "stepSize", "tolerance")}
+
+
+def describe_fmu(path) -> dict:
+    """{model_name, description, role and contract (ours), default_experiment, parameters}."""
+    root = read_model_description(path)
+    tool = root.find(f"VendorAnnotations/Tool[@name='{TOOL}']/Contract")
+    return {"path": str(path), "model_name": root.get("modelName", ""),
+            "description": root.get("description", ""),
+            "role": None if tool is None else tool.get("role"),
+            "contract": None if tool is None else tool.get("version"),
+            "default_experiment": default_experiment(root),
+            "parameters": parameters(root)}
+
+
+def _fmt(x) -> str:
+    if isinstance(x, list):
+        return "[" + ", ".join(_fmt(v) for v in x) + "]"
+    if isinstance(x, float):
+        return f"{x:.6g}"
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    return "" if x is None else str(x)
+
+
+def _rows(params):
+    head = ("parameter", "type", "unit", "default", "allowed", "description")
+    rows = [(p.name + (f"[{p.size}]" if p.size > 1 else ""), p.type, p.unit or "-",
+             _fmt(p.default), " | ".join(_fmt(a) for a in p.allowed), p.description)
+            for p in params]
+    return head, rows
+
+
+def parameter_table(params) -> str:
+    """Plain-text table of ``parameters()`` (one line each; a ``[k]`` name takes a list of k)."""
+    head, rows = _rows(params)
+    width = [max(len(r[i]) for r in (head, *rows)) for i in range(len(head) - 1)]
+    fmt = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, width)) + "  " + r[-1]
+    return "\n".join([fmt(head), fmt(tuple("-" * w for w in width) + ("-" * 11,))]
+                     + [fmt(r) for r in rows])
+
+
+def parameter_html(params) -> str:
+    """The same table as an HTML <table>."""
+    head, rows = _rows(params)
+    cell = lambda tag, xs: "<tr>" + "".join(f"<{tag}>{html.escape(x)}</{tag}>" for x in xs) + "</tr>"
+    return "<table>\n" + cell("th", head) + "\n" + "\n".join(cell("td", r) for r in rows) + "\n</table>"
+
+
+def to_json(info: dict) -> str:
+    """``describe_fmu`` as JSON."""
+    d = dict(info)
+    d["parameters"] = [asdict(p) for p in info["parameters"]]
+    return json.dumps(d, indent=1)
