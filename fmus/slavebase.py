@@ -44,7 +44,7 @@ class Param:
 
     ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer" or "String";
     ``choices`` the allowed values of a String or a 0/1 flag (model description:
-    ``VendorAnnotations/Tool[@name="undex-cosim"]/Parameter/@allowed``, see ``undex params``).
+    ``VendorAnnotations/Tool[@name="undex-cosim"]/Unit/Parameter/@allowed``, see ``undex params``).
     """
 
     name: str
@@ -452,8 +452,8 @@ class UnitSlave(Fmi2Slave):
                 if desc and ("[" not in sv.get("name") or caus == "parameter"):
                     sv.set("description", desc)
         vendor = Element("VendorAnnotations")      # FMI 2.0: just before ModelVariables
-        tool = SubElement(vendor, "Tool", name="undex-cosim")
-        SubElement(tool, "Contract", version=contract.CONTRACT_VERSION, role=self.role)
+        tool = SubElement(SubElement(vendor, "Tool", name="undex-cosim"), "Unit",   # one element
+                          contract=contract.CONTRACT_VERSION, role=self.role)
         for prm in self.parameters:
             if prm.choices:
                 SubElement(tool, "Parameter", name=prm.name,

@@ -171,6 +171,28 @@ def _check_memory(spec, n: int, var: dict, rep: Report) -> set[str]:
     return names
 
 
+def _check_portability(root, rep: Report) -> None:
+    """Warnings (not contract violations: our master sets its own times) for what other hosts
+    need: a DefaultExperiment with a positive stop time and step size (``fmpy simulate`` and
+    libcosim's single-FMU runs use it; without one fmpy runs 0-1 s)."""
+    de = root.find("DefaultExperiment")
+    if de is None:
+        rep.warnings.append("no <DefaultExperiment>: hosts that run the FMU alone fall back to "
+                            "their own times (fmpy simulate: 0 to 1 s)")
+        return
+    try:
+        t0 = float(de.get("startTime", "0"))
+        t1 = float(de.get("stopTime", "nan"))
+        h = float(de.get("stepSize", "nan"))
+    except ValueError:
+        rep.warnings.append(f"<DefaultExperiment> has a non-numeric time: {dict(de.attrib)}")
+        return
+    if not t1 > t0:
+        rep.warnings.append(f"<DefaultExperiment> has no stopTime after startTime ({dict(de.attrib)})")
+    if not h > 0:
+        rep.warnings.append(f"<DefaultExperiment> has no positive stepSize ({dict(de.attrib)})")
+
+
 def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
     """Check a parsed model description against ``role`` ("structure" or "fluid")."""
     if role not in ROLES:
@@ -187,6 +209,7 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
         if not rep.can_save_state:
             rep.warnings.append("canGetAndSetFMUstate is false: implicit coupling (rollback) "
                                 "is not possible with this FMU")
+    _check_portability(root, rep)
     var = _variables(root)
     cnt = var.get(spec.count)
     if cnt is None:
@@ -224,6 +247,13 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
 
 
 def check_fmu(path, role: str) -> Report:
-    """Check the FMU at ``path`` against ``role``."""
+    """Check the FMU at ``path`` against ``role`` (and, for an .fmu, warn when it carries no
+    documentation/index.html, the FMI 2.0 entry page other hosts and users look for)."""
     root = read_model_description(path)
-    return check_model_description(root, role, str(path))
+    rep = check_model_description(root, role, str(path))
+    if Path(path).suffix.lower() != ".xml":
+        with zipfile.ZipFile(path) as z:
+            if "documentation/index.html" not in z.namelist():
+                rep.warnings.append("no documentation/index.html: users of other hosts learn "
+                                    "nothing of the unit but its variable names")
+    return rep

@@ -3,7 +3,7 @@ type, unit, default, allowed values, description) and its DefaultExperiment. Sta
 only, like ``check.py``: works on any FMI 2.0 FMU, ours or a third party's.
 
 Allowed values come from the model description: an Enumeration's items, a Boolean's true|false,
-and for our FMUs the ``VendorAnnotations/Tool[@name="undex-cosim"]/Parameter/@allowed`` lists
+and for our FMUs the ``VendorAnnotations/Tool[@name="undex-cosim"]/Unit/Parameter/@allowed`` lists
 (String parameters and 0/1 flags, which FMI 2.0 cannot express in the variable itself).
 Vector parameters ``name[1]..name[k]`` are listed as one entry ``name`` with a list default.
 """
@@ -62,7 +62,7 @@ def parameters(root) -> list[ParamInfo]:
             units[t.get("name")] = (e.get("unit", ""),
                                     [i.get("name") for i in e.iterfind("Item")])
     allowed = {}
-    for p in root.iterfind(f"VendorAnnotations/Tool[@name='{TOOL}']/Parameter"):
+    for p in root.iterfind(f"VendorAnnotations/Tool[@name='{TOOL}']/Unit/Parameter"):
         allowed[p.get("name")] = [_number(x) for x in p.get("allowed", "").split("|") if x]
     out: list[ParamInfo] = []
     vectors: dict[str, ParamInfo] = {}
@@ -107,11 +107,11 @@ def default_experiment(root) -> dict | None:
 def describe_fmu(path) -> dict:
     """{model_name, description, role and contract (ours), default_experiment, parameters}."""
     root = read_model_description(path)
-    tool = root.find(f"VendorAnnotations/Tool[@name='{TOOL}']/Contract")
+    tool = root.find(f"VendorAnnotations/Tool[@name='{TOOL}']/Unit")
     return {"path": str(path), "model_name": root.get("modelName", ""),
             "description": root.get("description", ""),
             "role": None if tool is None else tool.get("role"),
-            "contract": None if tool is None else tool.get("version"),
+            "contract": None if tool is None else tool.get("contract"),
             "default_experiment": default_experiment(root),
             "parameters": parameters(root)}
 
