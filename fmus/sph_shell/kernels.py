@@ -11,6 +11,7 @@ Fs (ns, 3) conjugate to the interpolated director ds.  Strains E (ns, 8): membra
 taken inside the parallel loops (their reference counts, shared by the threads, would cost more
 than the work).  Compiled on first use and cached next to this file (``__pycache__``, else
 numba's user cache); threads: numba's default, one per core (NUMBA_NUM_THREADS to change).
+Where numba is not installed, shell.py uses ``kernels_numpy.py`` instead (same functions).
 """
 import contextlib
 import math
@@ -18,6 +19,9 @@ import math
 import numpy as np
 import numba
 from numba import njit, prange
+
+#: which implementation this is (kernels_numpy.py is the one without numba)
+BACKEND = "numba"
 
 _PAR = dict(cache=True, parallel=True, fastmath=False)
 # explicit signatures of the small helpers (one compilation each, whatever the caller's index

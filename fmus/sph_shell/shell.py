@@ -15,13 +15,21 @@ import scipy.sparse as sp
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
-from . import kernels
+try:
+    from . import kernels
+except ModuleNotFoundError as _exc:     # no numba: the same arithmetic with numpy/scipy
+    if not (_exc.name or "").startswith("numba"):
+        raise
+    from . import kernels_numpy as kernels
 from .discretization import LAYOUTS, node_areas, node_normals, node_scatter
 from .discretization import stress_points as make_stress_points
 from .material import Material, ShellSection
 from .mls import mls_operators, tangent_frames
 from .rotation import quaternion_matrices
 from .supports import build_projectors
+
+#: "numba" (compiled parallel kernels) or "numpy" (kernels_numpy.py, where numba is missing)
+KERNELS = kernels.BACKEND
 
 #: target rotary-inertia ratio J/m = AUTO_J * h² for rotary_scaling="auto" (sph_shell.md §6.3:
 #: 0.083–0.125 h² keeps the bending error < 1 % at 16 particles per wavelength).
@@ -152,7 +160,8 @@ class SPHShell:
             self._elastic = tuple(np.asarray(a, dtype=float) for a in section.elastic_moduli())
         # elastoplastic fast path: ShellSection's own J2 resultants as a kernel
         self._j2 = None
-        if (self._elastic is None and type(section).resultants is ShellSection.resultants
+        if (self._elastic is None and kernels.BACKEND == "numba"
+                and type(section).resultants is ShellSection.resultants
                 and isinstance(getattr(section, "material", None), Material)):
             self._j2 = _j2_arguments(section)
         A, Dm, S = self._elastic or (np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((2, 2)))

@@ -1,0 +1,138 @@
+"""The shell without numba: ``kernels_numpy`` (the fallback) gives the numba kernels' results, and the
+sph_shell FMU instantiates and runs in a process where ``import numba`` fails, logging a warning,
+with the outputs of the numba path.
+
+Tolerance 1e-12 relative: both paths do the same floating-point operations in the same order
+(scipy's CSR product sums a row in index order, as the kernels do); only the work sums are
+reduced in another order (numba's parallel reduction), a round-off of ~n eps. Measured: the
+states are bit-identical (difference 0.0) on the development machine.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmus.build import build_fmu
+from fmus.geometry.generators import cube_sphere, plate
+from fmus.sph_shell import SPHShell
+from fmus.sph_shell import kernels_numpy
+from fmus.sph_shell import shell as shell_module
+from shell_cases import section, ss_plate
+
+TOL = 1e-12
+
+BLOCKER = """
+import sys
+
+class _NoNumba:
+    def find_spec(self, name, path=None, target=None):
+        if name == "numba" or name.startswith("numba."):
+            raise ModuleNotFoundError(f"No module named {name!r} (blocked by the test)", name=name)
+        return None
+
+sys.meta_path.insert(0, _NoNumba())
+"""
+
+
+def _close(a, b, tol=TOL):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape
+    assert np.abs(a - b).max() <= tol * max(np.abs(b).max(), 1e-300), np.abs(a - b).max()
+
+
+def _make(case):
+    if case == "damped_supported_forces":
+        return ss_plate(8, damping=50.0)
+    if case == "free_pressure":
+        return SPHShell(cube_sphere(1.0, 4), section(t=0.02))
+    return SPHShell(cube_sphere(1.0, 4), section(t=0.02, sigma_y=2e8, H=1e9))
+
+
+def _run(case, kernels, monkeypatch):
+    monkeypatch.setattr(shell_module, "kernels", kernels)
+    sh = _make(case)
+    rng = np.random.default_rng(4)
+    sh.v[:] = 10.0 * rng.standard_normal(sh.v.shape)
+    sh.omega[:] = 10.0 * rng.standard_normal(sh.v.shape)
+    sh.apply_supports()
+    forces = pressure = None
+    if case == "damped_supported_forces":
+        forces = 1e4 * rng.standard_normal((sh.n, 3))
+    else:
+        pressure = 3e7 * (1.0 + rng.random(sh.n))
+    dt = 2.5 * sh.safety * sh.stable_dt              # three sub-steps per step
+    for _ in range(8):
+        sh.step(sh.t, dt, pressure=pressure, forces=forces)
+    return sh
+
+
+@pytest.mark.parametrize("case", ["damped_supported_forces", "free_pressure", "plastic_pressure"])
+def test_numpy_kernels_give_the_numba_result(case, monkeypatch):
+    ref = _run(case, shell_module.kernels, monkeypatch)
+    assert ref._j2 is not None or case != "plastic_pressure"      # the numba J2 kernel ran
+    alt = _run(case, kernels_numpy, monkeypatch)
+    assert alt._j2 is None                                         # ShellSection.resultants ran
+    for name in ("x", "v", "d", "omega", "q"):
+        _close(getattr(alt, name), getattr(ref, name))
+    for k, w in ref._W.items():
+        _close(alt._W[k], w)
+    if case == "plastic_pressure":         # the run must have yielded, or J2 was not compared
+        assert ref._W["plastic"] > 1e-6 * ref._W["external"]
+        _close(alt.section_state["eps_p"], ref.section_state["eps_p"])
+
+
+SCRIPT = """
+import json, sys
+import numpy as np
+from orchestrator.fmu import Unit
+u = Unit(sys.argv[1], "structure")
+u.instantiate({"thickness": 0.004, "sigma_y": 2.0e7, "H": 1.0e9}, 0.0)   # yields
+n = u.n
+u.set("p", 5.0e6 * (1.0 + np.sin(np.arange(n))))
+u.initialize()
+for k in range(10):
+    u.do_step(k * 2.0e-5, 2.0e-5)
+out = {"u": u.get("u").tolist(), "v": u.get("v").tolist(), "E_int": float(u.get("E_int")[0]),
+       "E_plastic": float(u.get("E_plastic")[0]),
+       "numba": "numba" in sys.modules, "messages": u.messages}
+u.close()
+print(json.dumps(out))
+"""
+
+
+def _run_fmu(fmu, tmp_path, block: bool):
+    import os
+
+    env = dict(os.environ)
+    if block:
+        site = tmp_path / "no_numba"
+        site.mkdir(exist_ok=True)
+        (site / "sitecustomize.py").write_text(textwrap.dedent(BLOCKER))
+        env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    root = Path(__file__).parents[2]
+    p = subprocess.run([sys.executable, "-c", SCRIPT, str(fmu)], cwd=root, env=env,
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_sph_shell_fmu_runs_without_numba(fmu_cache, tmp_path):
+    fmu = build_fmu("sph_shell", plate(0.5, 0.5, 6, 6, normal=(-1.0, 0.0, 0.0)), fmu_cache)
+    without = _run_fmu(fmu, tmp_path, block=True)
+    assert not without["numba"]
+    warn = [m for m in without["messages"] if m.startswith("[WARNING]")]
+    assert any("numba is not installed" in m for m in warn), without["messages"]
+    with_numba = _run_fmu(fmu, tmp_path, block=False)
+    assert with_numba["numba"]
+    assert not any("numba is not installed" in m for m in with_numba["messages"])
+    assert with_numba["E_plastic"] > 0.0           # the J2 path ran (kernel vs ShellSection)
+    for k in ("u", "v"):
+        _close(without[k], with_numba[k])
+    for k in ("E_int", "E_plastic"):
+        _close(without[k], with_numba[k])
