@@ -14,6 +14,7 @@ import ctypes
 import hashlib
 import os
 import shutil
+import sys
 import tempfile
 import time
 import zipfile
@@ -372,6 +373,8 @@ class Unit:
     def _log(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
         self.messages.append(f"[{_LABEL[status] if status < 6 else status}] {text}")
+        if status == 1:      # fmi2Warning: the user should see it (e.g. a slower fallback path)
+            print(f"warning: {self.label}: {text}", file=sys.stderr)
 
     def _call(self, what, fn):
         n0 = len(self.messages)

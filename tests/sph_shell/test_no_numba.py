@@ -119,7 +119,9 @@ def _run_fmu(fmu, tmp_path, block: bool):
     p = subprocess.run([sys.executable, "-c", SCRIPT, str(fmu)], cwd=root, env=env,
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    out["stderr"] = p.stderr
+    return out
 
 
 def test_sph_shell_fmu_runs_without_numba(fmu_cache, tmp_path):
@@ -128,6 +130,8 @@ def test_sph_shell_fmu_runs_without_numba(fmu_cache, tmp_path):
     assert not without["numba"]
     warn = [m for m in without["messages"] if m.startswith("[WARNING]")]
     assert any("numba is not installed" in m for m in warn), without["messages"]
+    assert "warning: structure FMU" in without["stderr"]           # the master shows it
+    assert "numba is not installed" in without["stderr"]
     with_numba = _run_fmu(fmu, tmp_path, block=False)
     assert with_numba["numba"]
     assert not any("numba is not installed" in m for m in with_numba["messages"])
