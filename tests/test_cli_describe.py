@@ -152,21 +152,9 @@ def test_generators_lists_every_key():
     assert re.search(r"^  kind\s+\"quad\"", table.stdout, re.M)
 
 
-CASE = """
-[case]
-name = "cli"
-[structure]
-unit = "rigid_body"
-mesh = { generator = "plate", lx = 1.0, ly = 1.0, nx = 2, ny = 2, normal = [-1.0, 0.0, 0.0] }
-parameters = { surface_density = 100.0 }
-[fluid]
-unit = "plane_wave"
-parameters = { rho = 1000.0, c = 1500.0, P0 = 1.0e6, theta = 1.0e-4, direction = [1.0, 0.0, 0.0] }
-[coupling]
-dt = 1.0e-6
-[time]
-end = 1.0e-5
-"""
+from test_robustness import GOOD                      # noqa: E402  (a valid case file)
+
+CASE = GOOD.replace("theta = 1.0e-4 }", "theta = 1.0e-4, direction = [1.0, 0.0, 0.0] }")
 
 
 @pytest.mark.parametrize("edit,expected", [

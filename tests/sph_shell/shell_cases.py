@@ -364,3 +364,28 @@ def newton_path(shell, load, levels, step0=0.05, max_step=0.1, eps=1e-7, tol=1e-
                     raise RuntimeError(f"newton_path: no convergence at load factor {lam:.6f}")
         out[target] = (x.copy(), d.copy(), n_it)
     return out
+
+
+KERNEL_CASES = ("damped_supported_forces", "free_pressure", "plastic_pressure")
+
+
+def kernel_case(case, pressure_amplitude=1e7):
+    """(shell, pressure or None, forces or None) of the time-loop comparison set-ups: a damped
+    simply supported plate under random forces, a free elastic or elastoplastic sphere under a
+    random follower pressure (Pa); random velocities and spins (supports applied)."""
+    if case == "damped_supported_forces":
+        sh = ss_plate(8, damping=50.0)
+    elif case == "free_pressure":
+        sh = SPHShell(cube_sphere(1.0, 4), section(t=0.02))
+    else:
+        sh = SPHShell(cube_sphere(1.0, 4), section(t=0.02, sigma_y=2e8, H=1e9))
+    rng = np.random.default_rng(4)
+    sh.v[:] = 10.0 * rng.standard_normal(sh.v.shape)
+    sh.omega[:] = 10.0 * rng.standard_normal(sh.v.shape)
+    sh.apply_supports()
+    forces = pressure = None
+    if case == "damped_supported_forces":
+        forces = 1e4 * rng.standard_normal((sh.n, 3))
+    else:
+        pressure = pressure_amplitude * (1.0 + rng.random(sh.n))
+    return sh, pressure, forces

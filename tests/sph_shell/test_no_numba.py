@@ -19,11 +19,10 @@ import numpy as np
 import pytest
 
 from fmus.build import build_fmu
-from fmus.geometry.generators import cube_sphere, plate
-from fmus.sph_shell import SPHShell
+from fmus.geometry.generators import plate
 from fmus.sph_shell import kernels_numpy
 from fmus.sph_shell import shell as shell_module
-from shell_cases import section, ss_plate
+from shell_cases import KERNEL_CASES, kernel_case
 
 TOL = 1e-12
 
@@ -46,34 +45,18 @@ def _close(a, b, tol=TOL):
     assert np.abs(a - b).max() <= tol * max(np.abs(b).max(), 1e-300), np.abs(a - b).max()
 
 
-def _make(case):
-    if case == "damped_supported_forces":
-        return ss_plate(8, damping=50.0)
-    if case == "free_pressure":
-        return SPHShell(cube_sphere(1.0, 4), section(t=0.02))
-    return SPHShell(cube_sphere(1.0, 4), section(t=0.02, sigma_y=2e8, H=1e9))
-
-
 def _run(case, kernels, monkeypatch):
     monkeypatch.setattr(shell_module, "kernels", kernels)
-    sh = _make(case)
-    rng = np.random.default_rng(4)
-    sh.v[:] = 10.0 * rng.standard_normal(sh.v.shape)
-    sh.omega[:] = 10.0 * rng.standard_normal(sh.v.shape)
-    sh.apply_supports()
-    forces = pressure = None
-    if case == "damped_supported_forces":
-        forces = 1e4 * rng.standard_normal((sh.n, 3))
-    else:
-        pressure = 3e7 * (1.0 + rng.random(sh.n))
+    sh, pressure, forces = kernel_case(case, 3e7)
     dt = 2.5 * sh.safety * sh.stable_dt              # three sub-steps per step
     for _ in range(8):
         sh.step(sh.t, dt, pressure=pressure, forces=forces)
     return sh
 
 
-@pytest.mark.parametrize("case", ["damped_supported_forces", "free_pressure", "plastic_pressure"])
+@pytest.mark.parametrize("case", KERNEL_CASES)
 def test_numpy_kernels_give_the_numba_result(case, monkeypatch):
+    pytest.importorskip("numba", reason="numba is not installed: nothing to compare with")
     ref = _run(case, shell_module.kernels, monkeypatch)
     assert ref._j2 is not None or case != "plastic_pressure"      # the numba J2 kernel ran
     alt = _run(case, kernels_numpy, monkeypatch)
@@ -125,6 +108,7 @@ def _run_fmu(fmu, tmp_path, block: bool):
 
 
 def test_sph_shell_fmu_runs_without_numba(fmu_cache, tmp_path):
+    pytest.importorskip("numba", reason="numba is not installed: nothing to compare with")
     fmu = build_fmu("sph_shell", plate(0.5, 0.5, 6, 6, normal=(-1.0, 0.0, 0.0)), fmu_cache)
     without = _run_fmu(fmu, tmp_path, block=True)
     assert not without["numba"]

@@ -11,7 +11,7 @@ from fmus.geometry.generators import cube_sphere, plate, sphere
 from fmus.sph_shell import SPHShell
 from fmus.sph_shell.discretization import triangle_area_vectors
 from fmus.sph_shell.rotation import quaternion_rotate, quaternion_step
-from shell_cases import section, ss_plate
+from shell_cases import KERNEL_CASES, kernel_case, section, ss_plate
 
 TOL = 1e-13
 
@@ -163,23 +163,9 @@ def test_kernel_follower_pressure_matches_numpy(mesh):
     _close(sh.current_normals(), an / np.linalg.norm(an, axis=1)[:, None])
 
 
-@pytest.mark.parametrize("case", ["damped_supported_forces", "free_pressure", "plastic_pressure"])
+@pytest.mark.parametrize("case", KERNEL_CASES)
 def test_kernel_step_matches_scipy(case):
-    if case == "damped_supported_forces":
-        sh = ss_plate(8, damping=50.0)
-    elif case == "free_pressure":
-        sh = SPHShell(cube_sphere(1.0, 4), section(t=0.02))
-    else:
-        sh = SPHShell(cube_sphere(1.0, 4), section(t=0.02, sigma_y=2e8, H=1e9))
-    rng = np.random.default_rng(4)
-    sh.v[:] = 10.0 * rng.standard_normal(sh.v.shape)
-    sh.omega[:] = 10.0 * rng.standard_normal(sh.v.shape)
-    sh.apply_supports()
-    forces = pressure = None
-    if case == "damped_supported_forces":
-        forces = 1e4 * rng.standard_normal((sh.n, 3))
-    else:
-        pressure = 1e7 * (1.0 + rng.random(sh.n))
+    sh, pressure, forces = kernel_case(case)
     h = sh.safety * sh.stable_dt
     for _ in range(3):                         # start from a state with forces and velocities
         sh.step(sh.t, h, pressure=pressure, forces=forces)
