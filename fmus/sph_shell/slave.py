@@ -86,8 +86,7 @@ class SPHShellSlave(_base.UnitSlave):
         shell.initialize(0.0 if self._t0 is None else self._t0)
         if _shell.shell.KERNELS != "numba":
             self.log("sph_shell: numba is not installed: the time loop runs its numpy/scipy form "
-                     "(same results, several times slower; pip install numba for the parallel "
-                     "kernels)", status=_base.Fmi2Status.warning)
+                     "(same results, slower; pip install numba for the compiled parallel kernels)", status=_base.Fmi2Status.warning)
         self.fields["m_area"][:] = shell.rho * shell.thickness
         self.log(f"sph_shell: {shell.n} particles, {shell.n_stress} stress points, stable dt "
                  f"{shell.stable_dt:.3e} s, rotary-inertia factor {shell.rotary_inertia_factor:.3g}")

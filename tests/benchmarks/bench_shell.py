@@ -1,6 +1,6 @@
 """SPH shell benchmark: cost per particle-step, stable step vs membrane CFL, convergence studies.
 
-    python tests/benchmarks/bench_shell.py [timing] [dt] [convergence] [cantilever]
+    python tests/benchmarks/bench_shell.py [timing] [dt] [convergence] [cantilever] [fallback]
 
 (default: timing dt). Prints tables; nothing is asserted. The convergence studies are the
 evidence behind the tolerances of tests/sph_shell/*.py.
@@ -66,6 +66,36 @@ def timing():
     el = _best_time(sh, n_steps, pressure=1e5 * np.ones(sh.n))
     print(f"capped cylinder with pressure: {sh.n} particles, {1e3 * el / n_steps:.3f} ms/step, "
           f"{n_steps * sh.n / el / 1e6:.3f} Mparticle-steps/s")
+
+
+def fallback():
+    """The numba kernels against their numpy/scipy form (kernels_numpy.py, used where numba is
+    missing) on the capped cylinder under a follower pressure: wall and CPU time per step,
+    elastic and elastoplastic (best of 3; CPU time is the fairer figure on a shared machine)."""
+    from fmus.sph_shell import kernels_numpy
+    from fmus.sph_shell import shell as shell_module
+
+    print("== numba kernels vs numpy/scipy fallback (capped cylinder, t = 10 mm, pressure 1 MPa; "
+          "plastic: sigma_y 200 MPa, H 1 GPa, 5 layers) ==")
+    numba_kernels = shell_module.kernels
+    mesh = capped_cylinder(1.2, 0.1, 0.024, n_circ=32)
+    for plastic in (False, True):
+        for kernels in (numba_kernels, kernels_numpy):
+            shell_module.kernels = kernels
+            kw = dict(sigma_y=2e8, H=1e9) if plastic else {}
+            sh = SPHShell(mesh, section(t=0.01, **kw))
+            p = 1e6 * (1.0 + np.sin(np.arange(sh.n)))
+            h = sh.safety * sh.stable_dt
+            sh.step(0.0, h, pressure=p)                   # warm-up: kernels loaded
+            wall = cpu = math.inf
+            for _ in range(3):
+                t0, c0 = time.perf_counter(), time.process_time()
+                sh.step(sh.t, 20 * h, pressure=p)
+                wall = min(wall, time.perf_counter() - t0)
+                cpu = min(cpu, time.process_time() - c0)
+            print(f"{kernels.BACKEND:>6} {'elastoplastic' if plastic else 'elastic':>13}: {sh.n} "
+                  f"particles, wall {1e3 * wall / 20:.2f} ms/step, CPU {1e3 * cpu / 20:.2f} ms/step")
+    shell_module.kernels = numba_kernels
 
 
 def stable_dt():
@@ -156,4 +186,5 @@ def cantilever():
 if __name__ == "__main__":
     parts = sys.argv[1:] or ["timing", "dt"]
     for p in parts:
-        {"timing": timing, "dt": stable_dt, "convergence": convergence, "cantilever": cantilever}[p]()
+        {"timing": timing, "dt": stable_dt, "convergence": convergence, "cantilever": cantilever,
+         "fallback": fallback}[p]()
