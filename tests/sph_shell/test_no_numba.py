@@ -1,6 +1,6 @@
 """The shell without numba: ``kernels_numpy`` (the fallback) gives the numba kernels' results, and the
-sph_shell FMU instantiates and runs in a process where ``import numba`` fails, logging a warning,
-with the outputs of the numba path.
+sph_shell FMU instantiates and runs in a process where ``import numba`` fails (under fmpy and
+under libcosim), logging a warning, with the outputs of the numba path.
 
 Tolerance 1e-12 relative: both paths do the same floating-point operations in the same order
 (scipy's CSR product sums a row in index order, as the kernels do); only the work sums are
@@ -89,7 +89,7 @@ print(json.dumps(out))
 """
 
 
-def _run_fmu(fmu, tmp_path, block: bool):
+def _run_fmu(fmu, tmp_path, block: bool, script: str = SCRIPT):
     import os
 
     env = dict(os.environ)
@@ -99,7 +99,7 @@ def _run_fmu(fmu, tmp_path, block: bool):
         (site / "sitecustomize.py").write_text(textwrap.dedent(BLOCKER))
         env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     root = Path(__file__).parents[2]
-    p = subprocess.run([sys.executable, "-c", SCRIPT, str(fmu)], cwd=root, env=env,
+    p = subprocess.run([sys.executable, "-c", script, str(fmu)], cwd=root, env=env,
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
@@ -124,3 +124,27 @@ def test_sph_shell_fmu_runs_without_numba(fmu_cache, tmp_path):
         _close(without[k], with_numba[k])
     for k in ("E_int", "E_plastic"):
         _close(without[k], with_numba[k])
+
+
+LIBCOSIM = """
+import json, sys
+sys.path.insert(0, "tests")
+from test_second_host import run_libcosim
+rows, status = run_libcosim(sys.argv[1], "structure", {"thickness": 0.01}, 1.0e5)
+print(json.dumps({"ok": status.error_code == 0, "rows": rows.tolist(), "numba": "numba" in sys.modules}))
+"""
+
+
+def test_sph_shell_fmu_runs_under_libcosim_without_numba(fmu_cache, tmp_path):
+    """libcosim (which crashed when the FMU failed to import numba) runs the shell FMU without
+    numba, with the outputs it gives with numba (tolerance: see the module docstring)."""
+    pytest.importorskip("numba", reason="numba is not installed: nothing to compare with")
+    pytest.importorskip("libcosimpy", reason="libcosimpy (pip install libcosimpy) is not installed")
+    fmu = build_fmu("sph_shell", plate(1.0, 1.0, 4, 4, normal=(-1.0, 0.0, 0.0)), fmu_cache)
+    without = _run_fmu(fmu, tmp_path, block=True, script=LIBCOSIM)
+    with_numba = _run_fmu(fmu, tmp_path, block=False, script=LIBCOSIM)
+    assert without["ok"] and with_numba["ok"]
+    assert not without["numba"] and with_numba["numba"]
+    rows = np.array(with_numba["rows"])
+    assert np.abs(rows[-1] - rows[0]).max() > 0              # the shell moved
+    _close(without["rows"], rows)
