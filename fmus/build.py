@@ -145,14 +145,15 @@ def _deflate(src: Path, dst: Path, kind: UnitKind) -> None:
         for item in zin.infolist():
             zout.writestr(item.filename, zin.read(item.filename))
         zout.writestr("documentation/index.html",
-                      documentation(kind, zin.read("modelDescription.xml"), names))
+                      documentation(kind, zin.read("modelDescription.xml"), names, dst.name))
     tmp.replace(dst)
 
 
-def documentation(kind: UnitKind, model_description: bytes, names) -> str:
+def documentation(kind: UnitKind, model_description: bytes, names, fname: str) -> str:
     """documentation/index.html of an FMU of ``kind``: what the unit is, its parameters (from the
     model description), contract version, default experiment, host requirements and how to run it
-    in fmpy, libcosim and a JVM host. ``names``: the FMU's file names (for the platforms)."""
+    in fmpy, libcosim and a JVM host. ``names``: the FMU's file names (for the platforms);
+    ``fname``: its file name (for the examples)."""
     from html import escape
     from xml.etree import ElementTree
 
@@ -169,9 +170,8 @@ def documentation(kind: UnitKind, model_description: bytes, names) -> str:
                         if nm.startswith("binaries/") and nm.count("/") >= 2 and not nm.endswith("/")})
     numba = ("<li><code>numba</code> (optional, &ge; 0.60): the time loop's parallel kernels; "
              "without it the unit runs the same equations with numpy/scipy, slower, and logs a "
-             "warning at instantiation</li>" if kind.name == "sph_shell" else "")
+             "warning when it initializes</li>" if kind.name == "sph_shell" else "")
     items = "points (particles)" if kind.role == "structure" else "elements (panels)"
-    fname = f"{ident}.fmu"
     stop, step = de.get("stopTime", 1.0), de.get("stepSize", 1e-3)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{escape(ident)}</title>
@@ -193,8 +193,9 @@ from the structure into the fluid; pressure is positive in compression.</p>
 {parameter_html(parameters(root))}
 
 <h2>Default experiment</h2>
-<p>startTime {de.get("startTime", 0.0):g} s, stopTime {stop:g} s, stepSize {step:g} s
-(used by hosts that run the FMU alone; a co-simulation master sets its own).</p>
+<p>startTime {de.get("startTime", 0.0):g} s, stopTime {stop:g} s, stepSize {step:g} s, sized
+from the mesh and the parameters' defaults (used by hosts that run the FMU alone; a
+co-simulation master sets its own).</p>
 
 <h2>Host requirements</h2>
 <ul>
@@ -222,9 +223,11 @@ ex = CosimExecution.from_step_size(step_size={round(step * 1e9)})   # ns
 ex.add_local_slave(CosimLocalSlave(fmu_path="{escape(fname)}", instance_name="{kind.role}"))
 ex.simulate_until(target_time={round(stop * 1e9)})                   # ns</pre>
 <h3>A JVM host (FMI4j)</h3>
-<pre>Fmu.from(new File("{escape(fname)}")).asCoSimulationFmu().newInstance() // fmi4j-import
-    .simpleSetup()            // setup experiment, enter and exit initialization
-// then instance.doStep(t, {step:g}) per step; read outputs by value reference</pre>
+<pre>Fmu fmu = Fmu.from(new File("{escape(fname)}"));          // no.ntnu.ihb.fmi4j
+FmuSlave slave = fmu.asCoSimulationFmu().newInstance();
+slave.simpleSetup();                   // setup experiment, enter and exit initialization
+while (slave.getSimulationTime() &lt; {stop:g}) slave.doStep({step:g});
+slave.terminate();</pre>
 <p>The JVM loads the FMU's shared library into its own process, which then starts the
 embedded Python interpreter: the Python requirements above apply.</p>
 </body></html>

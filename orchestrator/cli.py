@@ -58,7 +58,7 @@ def _params(args) -> int:
     from interface.describe import describe_fmu, parameter_table, to_json
     from .run import unit_reference_fmu
 
-    if args.unit.lower().endswith(".fmu") or Path(args.unit).exists():
+    if args.unit.lower().endswith((".fmu", ".xml")) or Path(args.unit).is_file():
         path = Path(args.unit)
     else:
         path = unit_reference_fmu(args.unit, args.cache)
