@@ -74,7 +74,8 @@ def digest(kind: UnitKind, mesh: SurfaceMesh, config: dict) -> str:
     h.update(np.ascontiguousarray(mesh.points, dtype=float).tobytes())
     h.update(np.ascontiguousarray(mesh.cells, dtype=np.int64).tobytes())
     h.update(json.dumps(config, sort_keys=True).encode())
-    for f in _source_files(kind):
+    # the FMU's files, and what writes its documentation page (this module, interface/describe.py)
+    for f in _source_files(kind) + [Path(__file__), CONTRACT.with_name("describe.py")]:
         h.update(str(f.relative_to(HERE.parent)).encode())
         h.update(f.read_bytes())
     return h.hexdigest()
