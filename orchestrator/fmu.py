@@ -15,6 +15,7 @@ import hashlib
 import os
 import queue
 import shutil
+import sys
 import tempfile
 import threading
 import time
@@ -451,6 +452,8 @@ class Unit:
     def _log(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
         self.messages.append(f"[{_LABEL[status] if status < 6 else status}] {text}")
+        if status == 1:      # fmi2Warning: the user should see it (e.g. a slower fallback path)
+            print(f"warning: {self.label}: {text}", file=sys.stderr)
 
     def _call(self, what, fn, timeout=None, *, blocking=True):
         """fn() with the unit's errors turned into UnitError naming the unit and the call; a
