@@ -16,7 +16,7 @@ A unit subclass provides (docs/fmi.md §2):
     structures ``step(t, dt, pressure=, forces=)``);
   * optionally overridden: ``field_defaults``, ``geometry()`` -> dict of the constant fields (default:
     x0/n0/area of the mesh nodes or xc/nc/area of its cells), ``n_items()``, ``advance(t, dt)``,
-    ``publish()``.
+    ``publish()``, ``experiment()`` -> (stopTime, stepSize) of the DefaultExperiment.
 
 Heavy work happens in ``exit_initialization_mode`` (pythonfmu instantiates the class once at build
 time to write the XML, and the module top level runs at every instantiation).
