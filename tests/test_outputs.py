@@ -317,6 +317,7 @@ def test_paraview_reads_units_without_mesh(meshless, tmp_path):
 def test_interrupted_run_writes_viewer_files(tmp_path, fmu_cache, monkeypatch):
     """A run stopped part-way (as by Ctrl-C) still leaves probes.csv, results.vtkhdf and
     results.xdmf with every recorded step."""
+    import orchestrator.fmu as fmu_module
     import orchestrator.run as run_module
 
     case = load_case("taylor_plate", output_dir=tmp_path)
@@ -328,17 +329,20 @@ def test_interrupted_run_writes_viewer_files(tmp_path, fmu_cache, monkeypatch):
         step(self, dt)
         calls[0] += 1
         if calls[0] == 35:
-            run_module._STOP["requested"] = True
+            fmu_module.STOP.set()
 
     monkeypatch.setattr(run_module.Master, "step", stepping)
-    monkeypatch.setitem(run_module._STOP, "requested", False)
-    with pytest.raises(KeyboardInterrupt):
-        run_case(case, cache=fmu_cache, progress=False)
+    fmu_module.STOP.clear()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_case(case, cache=fmu_cache, progress=False)
+    finally:
+        fmu_module.STOP.clear()
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["status"] == "interrupted" and s["steps"] == 35
     with h5py.File(tmp_path / "results.h5", "r") as f:
         t = f["time"][:]
-    assert len(t) == 4                                   # steps 0, 10, 20, 30
+    assert len(t) == 5                   # steps 0, 10, 20, 30 and the last completed one, 35
     data = np.loadtxt(tmp_path / "probes.csv", delimiter=",", skiprows=1, ndmin=2)
     np.testing.assert_array_equal(data[:, 0], t)
     np.testing.assert_array_equal(_vtk_read(tmp_path / "results.vtkhdf")["times"], t)
