@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 DEFAULT_CASE = "paper_5_1_longitudinal"
 
@@ -15,13 +16,18 @@ def _parser():
     ap = argparse.ArgumentParser(prog="undex", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="build the FMUs a case needs and run it")
-    r.add_argument("case", nargs="?", default=DEFAULT_CASE,
+    r.add_argument("case", nargs="?", default=None,
                    help=f"case file or shipped case name (default {DEFAULT_CASE})")
     r.add_argument("--out", help="output folder (default: the case's [output] dir)")
     r.add_argument("--cache", help="FMU cache folder (default ~/.cache/undex-cosim/fmus or $UNDEX_CACHE)")
     r.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar (default: when stderr is a terminal)")
+    r.add_argument("--checkpoint-every", type=_positive_int, metavar="N",
+                   help="write a checkpoint (checkpoint.h5 beside results.h5) every N communication steps")
+    r.add_argument("--resume", metavar="DIR",
+                   help="continue the run whose output folder is DIR from its last checkpoint "
+                        "(the case and FMUs are those of the checkpoint)")
     b = sub.add_parser("build", help="build (or reuse) the FMUs of a case")
     b.add_argument("case")
     b.add_argument("--cache")
@@ -33,9 +39,20 @@ def _parser():
     return ap
 
 
+def _positive_int(text):
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of steps >= 1, got {text!r}")
+    return n
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     from .case import CaseError
+    from .checkpoint import CheckpointError
     from .fmu import UnitError
     from .implicit import CouplingError
     from .run import ContractError, StabilityError
@@ -59,16 +76,28 @@ def main(argv=None) -> int:
                 print(f"{role}: {p}")
             return 0
         from .run import install_stop_handlers, run_case
-        case = load_case(args.case, output_dir=args.out)
+        resume, paths, every = None, None, args.checkpoint_every
+        if args.resume is not None:
+            if args.case is not None or args.out is not None:
+                raise CaseError("--resume DIR continues the case of the checkpoint in DIR, into DIR: "
+                                "give no CASE and no --out with it")
+            from .checkpoint import load
+            resume = load(args.resume)
+            case, paths = resume.case, resume.fmu_paths()
+            case.output_dir = Path(args.resume)
+            every = every or resume.every
+        else:
+            case = load_case(args.case or DEFAULT_CASE, output_dir=args.out)
         install_stop_handlers()
         summary = run_case(case, cache=args.cache, progress=args.progress,
-                           plots=False if args.no_plots else None)
+                           plots=False if args.no_plots else None, paths=paths,
+                           checkpoint_every=every, resume=resume)
         print(f"{case.name}: {summary['steps']} steps in {summary['wall_time']:.1f} s "
               f"-> {summary['results']}")
         for p in summary.get("plots", []):
             print(f"  plot: {p}")
         return 0
-    except (CaseError, ContractError, StabilityError, CouplingError,
+    except (CaseError, ContractError, StabilityError, CouplingError, CheckpointError,
             FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -65,6 +65,7 @@ class ModelInfo:
     modelIdentifier: str
     canGetAndSetFMUstate: bool
     variables: dict
+    canSerializeFMUstate: bool = False
 
 
 def read_model_info(path) -> ModelInfo:
@@ -90,7 +91,8 @@ def read_model_info(path) -> ModelInfo:
             raise UnitError(f"{path}: a ScalarVariable without a valid name or valueReference "
                             f"({dict(a)})") from None
     return ModelInfo(root.get("modelName", ""), root.get("guid", ""), cs.get("modelIdentifier", ""),
-                     cs.get("canGetAndSetFMUstate", "false") == "true", variables)
+                     cs.get("canGetAndSetFMUstate", "false") == "true", variables,
+                     cs.get("canSerializeFMUstate", "false") == "true")
 
 
 #: unpacked FMUs always kept; older ones are removed once unused for PRUNE_AFTER seconds
@@ -164,6 +166,7 @@ class Unit:
         self.guid = self.md.guid
         self.vars = self.md.variables
         self.can_save_state = self.md.canGetAndSetFMUstate
+        self.can_serialize_state = self.md.canGetAndSetFMUstate and self.md.canSerializeFMUstate
         self.messages: list[str] = []
         self._unzip: tuple[Path, bool] | None = None
         self._fmu = None
@@ -367,6 +370,26 @@ class Unit:
 
     def free_state(self, state) -> None:
         self._fmu.freeFMUstate(state)
+
+    def serialized_state(self) -> bytes:
+        """The FMU's current state as bytes (fmi2GetFMUstate + fmi2SerializeFMUstate), e.g. for a
+        checkpoint; the FMU must declare canGetAndSetFMUstate and canSerializeFMUstate."""
+        if not self.can_serialize_state:
+            raise UnitError(f"{self.label} cannot serialize its state "
+                            "(canSerializeFMUstate is false)")
+        state = self._call("getFMUstate", self._fmu.getFMUstate)
+        try:
+            return self._call("serializeFMUstate", lambda: self._fmu.serializeFMUstate(state))
+        finally:
+            self._fmu.freeFMUstate(state)
+
+    def restore_serialized_state(self, data: bytes) -> None:
+        """Set the FMU to a state from :meth:`serialized_state` (of an instance of the same FMU)."""
+        state = self._call("deSerializeFMUstate", lambda: self._fmu.deSerializeFMUstate(data))
+        try:
+            self._call("setFMUstate", lambda: self._fmu.setFMUstate(state))
+        finally:
+            self._fmu.freeFMUstate(state)
 
     # --- errors --------------------------------------------------------------------------------------
     def _log(self, env, instance, status, category, message):

@@ -22,6 +22,7 @@ zero).
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,6 +76,13 @@ class ImplicitCoupling:
     _old: list = field(default_factory=list)         # IQN-ILS columns of previous steps
     _last_VW: tuple | None = None
     _omega: float = 0.0
+
+    def get_state(self) -> dict:
+        """Copy of the accelerator's memory (iterations so far, IQN-ILS columns, Aitken omega)."""
+        return copy.deepcopy({k: v for k, v in vars(self).items() if k != "options"})
+
+    def set_state(self, state: dict) -> None:
+        vars(self).update(copy.deepcopy(state))
 
     def check(self, master) -> None:
         for unit in (master.s, master.f):

@@ -239,6 +239,41 @@ class Master:
         """(total force from the fluid side, total load applied on the structure side), N."""
         return self._g_f.T @ self.p_f, self.load_force
 
+    # --- checkpoint ---------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Copies of everything of the master that evolves, for a checkpoint (not the units' states):
+        every numpy array and number attribute — time t (s), interface work (J), the mapping buffers
+        and the previous motion/loads that the next step reads — and the implicit coupling's
+        accelerator state. Constant attributes (geometry) come along; restoring them is a no-op."""
+        state = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in vars(self).items()
+                 if isinstance(v, (np.ndarray, int, float)) and not isinstance(v, bool)}
+        if self.implicit is not None:
+            state["implicit"] = self.implicit.get_state()
+        # the units' exchange buffers: what the master last read or sent (e.g. a probe reads them)
+        state["unit_fields"] = {u.name: {k: v.copy() for k, v in u.fields.items()} for u in (self.s, self.f)}
+        return state
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state` after :meth:`setup` of the same case; arrays are copied into
+        the existing ones (some are the units' exchange buffers)."""
+        for k, v in state.items():
+            if k == "implicit":
+                self.implicit.set_state(v)
+                continue
+            if k == "unit_fields":
+                for u in (self.s, self.f):
+                    for name, x in v[u.name].items():
+                        np.copyto(u.fields[name], x)
+                continue
+            cur = getattr(self, k, None)
+            if isinstance(v, np.ndarray) and isinstance(cur, np.ndarray):
+                if cur.shape != v.shape:
+                    raise ValueError(f"master state {k}: expected shape {cur.shape}, got {v.shape}")
+                np.copyto(cur, v)
+            else:
+                setattr(self, k, v)
+        self.s.time = self.f.time = self.t
+
     def close(self) -> None:
         self.s.close()
         self.f.close()

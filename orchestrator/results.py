@@ -22,6 +22,7 @@ keeps every step flushed before it (at most ``flush_seconds`` of wall time is lo
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -33,27 +34,74 @@ class ResultsWriter:
     """Append-only writer. ``series`` maps dataset path -> per-step shape."""
 
     def __init__(self, path, series: dict[str, tuple], *, static: dict | None = None,
-                 attrs: dict | None = None, flush_seconds: float = 1.0, block: int = 256):
+                 attrs: dict | None = None, flush_seconds: float = 1.0, block: int = 256,
+                 keep: int | None = None):
+        """``keep``: continue the run of the file at ``path``, whose first ``keep`` recorded steps
+        are kept (ValueError naming the file when it does not hold them with these series). They
+        are copied, block by block, into a fresh file that then replaces it (atomically): a file
+        left by a killed SWMR writer can be read but not reopened for writing."""
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.f = h5py.File(self.path, "w", libver="latest")
+        target = self.path if keep is None else self.path.with_name(self.path.name + ".resume")
+        self.f = h5py.File(target, "w", libver="latest")
         for k, v in (attrs or {}).items():
             self.f.attrs[k] = v
         for k, v in (static or {}).items():
             self.f.create_dataset(k, data=np.asarray(v))
-        self.ds = {}
         for name, shape in series.items():
             chunk_t = max(1, min(256, int(2 ** 20 // (8 * max(1, int(np.prod(shape)))))))
-            self.ds[name] = self.f.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape),
-                                                  dtype="f8", chunks=(chunk_t, *shape))
-        self.time = self.f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8",
-                                          chunks=(1024,))
+            self.f.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape),
+                                  dtype="f8", chunks=(chunk_t, *shape))
+        self.f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+        if keep is not None:
+            try:
+                self._copy_rows(keep)
+            except BaseException:
+                self.f.close()
+                target.unlink(missing_ok=True)
+                raise
+            self.f.close()
+            os.replace(target, self.path)
+            self.f = h5py.File(self.path, "r+", libver="latest")
+        self.ds = {name: self.f[name] for name in series}
+        self.time = self.f["time"]
         self.f.swmr_mode = True
-        self.n = 0
+        self.n = keep or 0
         self.flush_seconds, self.block = flush_seconds, block
         self._buf = {name: [] for name in self.ds}
         self._tbuf = []
         self._last = time.monotonic()
+
+    def _copy_rows(self, keep: int) -> None:
+        """Copy the first ``keep`` steps of every series (and /time) of the file at ``self.path``."""
+        if not self.path.is_file():
+            raise ValueError(f"{self.path}: not found (the results of the run to continue)")
+        try:
+            old = open_results(self.path)
+        except OSError as exc:
+            raise ValueError(f"{self.path}: not readable: {exc}") from None
+        with old:
+            have = completed_steps(old) if "time" in old else 0
+            if have < keep:
+                raise ValueError(f"{self.path}: holds {have} recorded steps, the checkpoint needs "
+                                 f"{keep}")
+            for name, ds in self._series_items():
+                src = old.get(name)
+                if src is None or src.shape[1:] != ds.shape[1:]:
+                    got = "missing" if src is None else f"shape {src.shape[1:]} per step"
+                    raise ValueError(f"{self.path}: /{name}: {got}, expected {ds.shape[1:]} per "
+                                     "step (not the results of this case)")
+                ds.resize(keep, axis=0)
+                step = ds.chunks[0]
+                for i in range(0, keep, step):
+                    ds[i:min(keep, i + step)] = src[i:min(keep, i + step)]
+
+    def _series_items(self):
+        """(name, dataset) of every per-step dataset of the file being written, /time included."""
+        out = []
+        self.f.visititems(lambda name, obj: out.append((name, obj)) if isinstance(obj, h5py.Dataset)
+                          and obj.maxshape[0] is None else None)
+        return out
 
     def append(self, t: float, data: dict) -> None:
         """Add one step (copies the arrays); written to disk in blocks."""

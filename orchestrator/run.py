@@ -18,7 +18,6 @@ from interface.check import check_fmu
 from .case import Case, CaseError
 from .fmu import Unit, UnitError, default_cache, file_digest
 from .master import Master
-from .results import ResultsWriter
 
 
 class ContractError(ValueError):
@@ -188,8 +187,13 @@ ENERGY_S = ("E_kin", "E_int", "E_plastic", "W_ext")
 OPTIONAL_F = ("p_inc", "p_sca")
 
 
-def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -> dict:
-    """Run ``case``; returns the summary. Results go to ``case.output_dir``."""
+def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
+             checkpoint_every: int | None = None, resume=None) -> dict:
+    """Run ``case``; returns the summary. Results go to ``case.output_dir``.
+
+    ``checkpoint_every``: write a checkpoint every N communication steps; ``resume``: a
+    :class:`orchestrator.checkpoint.Checkpoint` of this output folder to continue from."""
+    from .checkpoint import Checkpointer
     t_wall = time.perf_counter()
     paths = paths or build_case(case, cache)
     t_build = time.perf_counter() - t_wall
@@ -206,6 +210,8 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
                     normal_cos_min=case.normal_cos_min, order=case.order, implicit=implicit)
     out = Path(case.output_dir)
     out.mkdir(parents=True, exist_ok=True)
+    ckpt = Checkpointer(out, checkpoint_every, resume)
+    ckpt.check_units((s, f))
     h5 = out / "results.h5"
     writer = None
     status, message = "completed", ""
@@ -245,7 +251,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
                  "fluid_guid": f.guid, "fluid_model": f.md.modelName, "dt": case.dt,
                  "coupling_order": case.order, "loads": case.loads, "same_mesh": same_mesh,
                  "scheme": case.scheme}
-        writer = ResultsWriter(h5, series, static=static, attrs=attrs)
+        writer = ckpt.results_writer(h5, series, static=static, attrs=attrs)
 
         def record():
             tic = time.perf_counter()
@@ -268,14 +274,20 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
             recorded[0] = done
             master.timers.output += time.perf_counter() - tic
 
-        record()
+        done = ckpt.restore(master)     # completed steps: 0 unless resumed from a checkpoint
+        recorded[0] = done - done % case.every
+        if done == 0:
+            record()
         n = case.n_steps
         bar = _progress(n, case.name, progress)
-        for step in range(1, n + 1):
+        if bar is not None:
+            bar.update(done)
+        for step in range(done + 1, n + 1):
             master.step(case.dt)
             done = step
             if step % case.every == 0 or step == n:
                 record()
+            ckpt.after_step(step, master, writer, case)
             if _STOP["requested"]:
                 raise KeyboardInterrupt
             if bar is not None:
@@ -293,6 +305,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
     finally:
         summary = _summary(case, master, status, message, done, t_wall, t_build, h5)
         summary["stability"] = stability
+        summary["checkpoint"] = ckpt.info()
         if writer is not None:
             writer.close(summary)
         (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
