@@ -187,6 +187,9 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
         if not rep.can_save_state:
             rep.warnings.append("canGetAndSetFMUstate is false: implicit coupling (rollback) "
                                 "is not possible with this FMU")
+        if cs.get("canSerializeFMUstate", "false") != "true" or not rep.can_save_state:
+            rep.warnings.append("canSerializeFMUstate is false: checkpoints (undex run "
+                                "--checkpoint-every) are not possible with this FMU")
     var = _variables(root)
     cnt = var.get(spec.count)
     if cnt is None:

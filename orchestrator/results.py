@@ -17,7 +17,9 @@ The file is opened in SWMR mode. Steps are buffered in memory and written in blo
 last), flushed at least every ``flush_seconds`` of wall time and always when the writer is closed —
 also when a run fails or is interrupted (exceptions, Ctrl-C, SIGTERM): such a file opens
 (:func:`open_results`) and holds every completed step (``len(/time)``). A run killed with SIGKILL
-keeps every step flushed before it (at most ``flush_seconds`` of wall time is lost).
+keeps every step flushed before it (at most ``flush_seconds`` of wall time is lost). A run resumed
+from a checkpoint (``orchestrator.checkpoint``) keeps the steps recorded up to it (``keep``) and
+appends the rest.
 """
 from __future__ import annotations
 

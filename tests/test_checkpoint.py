@@ -13,6 +13,7 @@ checkpoint (which the resume must drop) and before the end.
 """
 from __future__ import annotations
 
+import json
 import re
 import signal
 import subprocess
@@ -42,31 +43,6 @@ def slow(self, *args):
 ck.Checkpointer.after_step = slow
 from orchestrator.cli import main
 sys.exit(main(sys.argv[1:]))
-"""
-
-IMPLICIT = """
-[case]
-name = "light_plate_implicit"
-[structure]
-unit = "rigid_body"
-mesh = { generator = "plate", lx = 1.0, ly = 1.0, nx = 3, ny = 3, normal = [-1.0, 0.0, 0.0] }
-parameters = { surface_density = 1.0 }
-[fluid]
-unit = "plane_wave"
-parameters = { rho = 1000.0, c = 1500.0, P0 = 1.0e6, theta = 2.0e-4 }
-[coupling]
-dt = 2.0e-6
-scheme = "implicit"
-implicit = { accelerator = "iqn-ils", reuse = 3 }
-[time]
-end = 4.0e-4
-[[probes]]
-name = "v"
-field = "v"
-point = [0.0, 0.0, 0.0]
-component = "x"
-[output]
-plots = false
 """
 
 
@@ -152,11 +128,15 @@ def test_paper_case_killed_and_resumed_is_bit_identical(name, tmp_path, fmu_cach
 
 
 def test_implicit_coupling_killed_and_resumed_is_bit_identical(tmp_path, fmu_cache):
+    from test_implicit import CASE, OURS     # the light plate, beyond the explicit limit at 2 µs
+    text = CASE.format(dt=2e-6, scheme="implicit", acc="iqn-ils", check="true", structure=OURS)
+    text = text.replace('accelerator = "iqn-ils" }', 'accelerator = "iqn-ils", reuse = 3 }')
+    text = text.replace("end = 2.0e-4", "end = 4.0e-4")
+    assert "reuse = 3" in text and "end = 4.0e-4" in text
     case = tmp_path / "implicit.toml"
-    case.write_text(IMPLICIT)
+    case.write_text(text)
     _check_resume_bit_identical(case, tmp_path, fmu_cache, every=20, n_steps=200)
     # the accelerator's statistics continue too: same iteration counts as the uninterrupted run
-    import json
     s_full = json.loads((tmp_path / "full" / "summary.json").read_text())
     s_cut = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert s_cut["iterations"] == s_full["iterations"]
