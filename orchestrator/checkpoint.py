@@ -1,6 +1,7 @@
 """Checkpoint and restart of a run: ``undex run CASE --checkpoint-every N`` / ``undex run --resume DIR``.
 
-Every N communication steps the run writes ``checkpoint.h5`` beside ``results.h5``:
+Every N communication steps, and when a run so started stops on SIGINT/SIGTERM (at the end of
+a step), the run writes ``checkpoint.h5`` beside ``results.h5``:
 
     /fmu/structure, /fmu/fluid   uint8   the units' serialized FMU states (fmi2GetFMUstate +
                                          fmi2SerializeFMUstate); attrs path, guid, sha256, model
@@ -162,9 +163,10 @@ class Checkpointer:
         master.set_state(self.resume.master)
         return self.resume.step
 
-    def after_step(self, step: int, master, writer, case) -> None:
-        """Write a checkpoint when ``step`` is a multiple of ``every``."""
-        if self.every is None or step % self.every:
+    def after_step(self, step: int, master, writer, case, *, stopping: bool = False) -> None:
+        """Write a checkpoint when ``step`` is a multiple of ``every``, or when the run is
+        ``stopping`` (SIGINT/SIGTERM) at the end of this step, if checkpoints were asked for."""
+        if self.every is None or (step % self.every and not stopping):
             return
         writer.flush()          # results.h5 holds every recorded step before the checkpoint names them
         tmp = self.path.with_name(FILE + ".tmp")

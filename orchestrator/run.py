@@ -287,8 +287,9 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
             done = step
             if step % case.every == 0 or step == n:
                 record()
-            ckpt.after_step(step, master, writer, case)
-            if _STOP["requested"]:
+            stop = _STOP["requested"]
+            ckpt.after_step(step, master, writer, case, stopping=stop)    # a stop can be resumed
+            if stop:
                 raise KeyboardInterrupt
             if bar is not None:
                 bar.update(1)

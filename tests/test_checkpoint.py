@@ -14,6 +14,7 @@ checkpoint (which the resume must drop) and before the end.
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
 import subprocess
@@ -33,12 +34,12 @@ CASES = ROOT / "orchestrator" / "cases"
 
 # the command line, slowed down once a checkpoint has been written (results unchanged)
 SLOW_AFTER_CHECKPOINT = """
-import sys, time
+import os, sys, time
 import orchestrator.checkpoint as ck
 after_step = ck.Checkpointer.after_step
-def slow(self, *args):
-    after_step(self, *args)
-    if self.saved:
+def slow(self, *args, **kw):
+    after_step(self, *args, **kw)
+    if self.saved or os.environ.get("SLOW_FROM_START"):
         time.sleep(0.05)
 ck.Checkpointer.after_step = slow
 from orchestrator.cli import main
@@ -108,6 +109,12 @@ def _check_resume_bit_identical(case: Path, tmp_path, cache, every: int, n_steps
     assert r.returncode == 0, r.stderr
     step = _kill_after_checkpoint(_cli(case, "--out", cut, "--checkpoint-every", every, cache=cache),
                                   cut, n_steps)
+    _resume_and_compare(full, cut, cache)
+    return step
+
+
+def _resume_and_compare(full: Path, cut: Path, cache):
+    """Resume the run in ``cut``; its results must equal those in ``full`` bit for bit."""
     r = subprocess.run(_cli("--resume", cut, cache=cache), capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     (a, attrs_a), (b, attrs_b) = _datasets(full / "results.h5"), _datasets(cut / "results.h5")
@@ -117,7 +124,6 @@ def _check_resume_bit_identical(case: Path, tmp_path, cache, every: int, n_steps
     assert not different, different
     assert attrs_a.keys() == attrs_b.keys()
     assert all(np.array_equal(attrs_a[k], attrs_b[k]) for k in attrs_a)
-    return step
 
 
 @pytest.mark.parametrize("name", ["paper_5_1_longitudinal", "paper_5_2_transverse"])
@@ -141,6 +147,34 @@ def test_implicit_coupling_killed_and_resumed_is_bit_identical(tmp_path, fmu_cac
     s_cut = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert s_cut["iterations"] == s_full["iterations"]
     assert s_cut["checkpoint"]["resumed_from"] > 0
+
+    # SIGTERM: the run stops at the end of a step, writes a checkpoint there (not a multiple of
+    # --checkpoint-every) and exits 130; resumed, it again matches the uninterrupted run
+    term = tmp_path / "term"
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_AFTER_CHECKPOINT,
+                             *_cli(case, "--out", term, "--checkpoint-every", 1000, cache=fmu_cache)[3:]],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "SLOW_FROM_START": "1"})
+    try:
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < 300:
+            try:
+                with open_results(term / "results.h5") as f:
+                    if completed_steps(f) > 10:
+                        break
+            except (OSError, KeyError):
+                pass
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    ck = load(term)
+    assert ck.step == json.loads((term / "summary.json").read_text())["steps"]
+    assert 10 < ck.step < 200
+    _resume_and_compare(tmp_path / "full", term, fmu_cache)
 
     # a checkpoint whose FMU is not the one found now is refused
     with h5py.File(tmp_path / "cut" / "checkpoint.h5", "r+") as f:
