@@ -85,7 +85,8 @@ def load(folder) -> Checkpoint:
                               states, pickle.loads(f["master"][()].tobytes()))
     except CheckpointError:
         raise
-    except (OSError, KeyError, ValueError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+    except (OSError, KeyError, ValueError, pickle.UnpicklingError, EOFError, AttributeError,
+            ImportError) as exc:
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from None
 
 
@@ -160,7 +161,10 @@ class Checkpointer:
             return 0
         for unit in (master.s, master.f):
             unit.restore_serialized_state(self.resume.states[unit.role.name])
-        master.set_state(self.resume.master)
+        try:
+            master.set_state(self.resume.master)
+        except ValueError as exc:
+            raise CheckpointError(f"{self.resume.path}: {exc} (not a checkpoint of this case)") from None
         return self.resume.step
 
     def after_step(self, step: int, master, writer, case, *, stopping: bool = False) -> None:

@@ -184,6 +184,17 @@ def test_implicit_coupling_killed_and_resumed_is_bit_identical(tmp_path, fmu_cac
     assert r.returncode == 2, r.stderr
     assert "structure FMU is not the one the checkpoint was written with" in r.stderr
     assert "{not-the-same-fmu}" in r.stderr and "Traceback" not in r.stderr
+    # ... and so is one that needs more recorded steps than results.h5 holds, or a damaged one
+    with h5py.File(tmp_path / "cut" / "checkpoint.h5", "r+") as f:
+        f.attrs["rows"] = 10**6
+    r = subprocess.run(_cli("--resume", tmp_path / "cut", cache=fmu_cache), capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "the checkpoint" in r.stderr and "needs 1000000" in r.stderr, r.stderr
+    (tmp_path / "cut" / "checkpoint.h5").write_bytes(b"not HDF5")
+    r = subprocess.run(_cli("--resume", tmp_path / "cut", cache=fmu_cache), capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "not a readable checkpoint" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
 
 
 def test_refusals(tmp_path, fmu_cache):
