@@ -39,7 +39,8 @@ VERSION = 1
 
 
 class CheckpointError(ValueError):
-    """A checkpoint cannot be written or resumed (bad input: the message names the file or FMU)."""
+    """Checkpoints cannot be taken with these FMUs, or this checkpoint cannot be resumed (bad input:
+    the message names the file or the FMU)."""
 
 
 @dataclass

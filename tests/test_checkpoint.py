@@ -85,7 +85,7 @@ def _kill_after_checkpoint(cmd, out: Path, n_steps: int, timeout=300.0) -> int:
                 try:
                     with open_results(out / "results.h5") as f:
                         beyond = completed_steps(f) > rows
-                except OSError:
+                except (OSError, KeyError):      # not yet readable
                     beyond = False
                 if beyond:
                     break
