@@ -57,7 +57,7 @@ class ResultsWriter:
         self.f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
         if keep is not None:
             try:
-                self._copy_rows(keep)
+                self._copy_rows(keep, (*series, "time"))
             except BaseException:
                 self.f.close()
                 target.unlink(missing_ok=True)
@@ -74,8 +74,9 @@ class ResultsWriter:
         self._tbuf = []
         self._last = time.monotonic()
 
-    def _copy_rows(self, keep: int) -> None:
-        """Copy the first ``keep`` steps of every series (and /time) of the file at ``self.path``."""
+    def _copy_rows(self, keep: int, names) -> None:
+        """Copy the first ``keep`` steps of the per-step datasets ``names`` of the file at
+        ``self.path`` into the new file."""
         if not self.path.is_file():
             raise ValueError(f"{self.path}: not found (the results of the run to continue)")
         try:
@@ -85,10 +86,9 @@ class ResultsWriter:
         with old:
             have = completed_steps(old) if "time" in old else 0
             if have < keep:
-                raise ValueError(f"{self.path}: holds {have} recorded steps, the checkpoint needs "
-                                 f"{keep}")
-            for name, ds in self._series_items():
-                src = old.get(name)
+                raise ValueError(f"{self.path}: holds {have} recorded steps, {keep} are to be kept")
+            for name in names:
+                ds, src = self.f[name], old.get(name)
                 if src is None or src.shape[1:] != ds.shape[1:]:
                     got = "missing" if src is None else f"shape {src.shape[1:]} per step"
                     raise ValueError(f"{self.path}: /{name}: {got}, expected {ds.shape[1:]} per "
@@ -97,13 +97,6 @@ class ResultsWriter:
                 step = ds.chunks[0]
                 for i in range(0, keep, step):
                     ds[i:min(keep, i + step)] = src[i:min(keep, i + step)]
-
-    def _series_items(self):
-        """(name, dataset) of every per-step dataset of the file being written, /time included."""
-        out = []
-        self.f.visititems(lambda name, obj: out.append((name, obj)) if isinstance(obj, h5py.Dataset)
-                          and obj.maxshape[0] is None else None)
-        return out
 
     def append(self, t: float, data: dict) -> None:
         """Add one step (copies the arrays); written to disk in blocks."""

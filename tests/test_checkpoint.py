@@ -228,3 +228,38 @@ def test_refusals(tmp_path, fmu_cache):
     r = subprocess.run(_cli(case, "--checkpoint-every", 0, cache=fmu_cache), capture_output=True,
                        text=True)
     assert r.returncode == 2 and "--checkpoint-every" in r.stderr
+
+
+def test_results_writer_keeps_the_steps_of_a_killed_writer(tmp_path):
+    """ResultsWriter(keep=k) on a file whose SWMR writer was SIGKILLed (which HDF5 refuses to reopen
+    for writing): the first k steps are kept bit for bit, later ones dropped, appending continues."""
+    h5 = tmp_path / "results.h5"
+    writer_then_kill = f"""
+import os, signal, numpy as np
+from orchestrator.results import ResultsWriter
+w = ResultsWriter({str(h5)!r}, {{"a": (2,), "b": ()}}, static={{"x0": np.arange(3.0)}}, attrs={{"case": "c"}})
+for i in range(10):
+    w.append(0.1 * i, {{"a": [np.sqrt(i), -i], "b": np.pi * i}})
+w.flush()
+os.kill(os.getpid(), signal.SIGKILL)
+"""
+    r = subprocess.run([sys.executable, "-c", writer_then_kill], capture_output=True, text=True)
+    assert r.returncode == -signal.SIGKILL, r.stderr
+    with pytest.raises(OSError):            # what the copy works around
+        h5py.File(h5, "r+")
+    from orchestrator.results import ResultsWriter
+    with pytest.raises(ValueError, match="holds 10 recorded steps, 11 are to be kept"):
+        ResultsWriter(h5, {"a": (2,), "b": ()}, keep=11)
+    with pytest.raises(ValueError, match="/a: shape"):
+        ResultsWriter(h5, {"a": (3,), "b": ()}, keep=6)
+    w = ResultsWriter(h5, {"a": (2,), "b": ()}, static={"x0": np.arange(3.0)}, attrs={"case": "c"},
+                      keep=6)
+    w.append(42.0, {"a": [1.0, 2.0], "b": 3.0})
+    w.close()
+    with open_results(h5) as f:
+        i = np.arange(6)
+        assert np.array_equal(f["time"][:], np.append(0.1 * i, 42.0))
+        assert np.array_equal(f["a"][:], np.vstack([np.c_[np.sqrt(i), -i], [[1.0, 2.0]]]))
+        assert np.array_equal(f["b"][:], np.append(np.pi * i, 3.0))
+        assert np.array_equal(f["x0"][:], np.arange(3.0)) and f.attrs["case"] == "c"
+    assert not h5.with_name("results.h5.resume").exists()
