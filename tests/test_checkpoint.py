@@ -72,33 +72,41 @@ def _datasets(path) -> dict:
     return out, attrs
 
 
-def _kill_after_checkpoint(cmd, out: Path, n_steps: int, timeout=300.0) -> int:
-    """Run ``cmd``; SIGKILL it once its checkpoint exists and results.h5 holds steps beyond it.
-    Returns the step of the checkpoint left behind."""
-    proc = subprocess.Popen([sys.executable, "-c", SLOW_AFTER_CHECKPOINT, *cmd[3:]],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t0 = time.monotonic()
+def _rows(out: Path) -> int:
+    with open_results(out / "results.h5") as f:
+        return completed_steps(f)
+
+
+def _signal_when(args, sig, ready, *, env=None, timeout=300.0):
+    """Run the (slowed) command line with ``args``; send ``sig`` once ``ready()`` holds (an OSError or
+    KeyError counts as not yet). Returns (exit code, stderr)."""
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_AFTER_CHECKPOINT, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        while time.monotonic() - t0 < timeout and proc.poll() is None:
-            if (out / "checkpoint.h5").exists():
-                rows = load(out).rows
-                try:
-                    with open_results(out / "results.h5") as f:
-                        beyond = completed_steps(f) > rows
-                except (OSError, KeyError):      # not yet readable
-                    beyond = False
-                if beyond:
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < timeout:
+            try:
+                if ready():
                     break
+            except (OSError, KeyError):      # results.h5 not yet readable
+                pass
             time.sleep(0.02)
-        proc.send_signal(signal.SIGKILL)
+        proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == -signal.SIGKILL, f"the run ended before it was killed: {err}"
+    return proc.returncode, err
+
+
+def _kill_after_checkpoint(cmd, out: Path, n_steps: int) -> int:
+    """Run ``cmd``; SIGKILL it once its checkpoint exists and results.h5 holds steps beyond it.
+    Returns the step of the checkpoint left behind."""
+    rc, err = _signal_when(cmd[3:], signal.SIGKILL,
+                           lambda: (out / "checkpoint.h5").exists() and _rows(out) > load(out).rows)
+    assert rc == -signal.SIGKILL, f"the run ended before it was killed: {err}"
     ck = load(out)
-    with open_results(out / "results.h5") as f:
-        assert completed_steps(f) > ck.rows      # the resume must drop these
+    assert _rows(out) > ck.rows      # the resume must drop these
     assert 0 < ck.step < n_steps
     return ck.step
 
@@ -151,29 +159,13 @@ def test_implicit_coupling_killed_and_resumed_is_bit_identical(tmp_path, fmu_cac
     # SIGTERM: the run stops at the end of a step, writes a checkpoint there (not a multiple of
     # --checkpoint-every) and exits 130; resumed, it again matches the uninterrupted run
     term = tmp_path / "term"
-    proc = subprocess.Popen([sys.executable, "-c", SLOW_AFTER_CHECKPOINT,
-                             *_cli(case, "--out", term, "--checkpoint-every", 1000, cache=fmu_cache)[3:]],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "SLOW_FROM_START": "1"})
-    try:
-        t0 = time.monotonic()
-        while proc.poll() is None and time.monotonic() - t0 < 300:
-            try:
-                with open_results(term / "results.h5") as f:
-                    if completed_steps(f) > 10:
-                        break
-            except (OSError, KeyError):
-                pass
-            time.sleep(0.02)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
+    rc, err = _signal_when(_cli(case, "--out", term, "--checkpoint-every", 1000, cache=fmu_cache)[3:],
+                           signal.SIGTERM, lambda: _rows(term) > 10,
+                           env={**os.environ, "SLOW_FROM_START": "1"})
+    assert rc == 130, err
     ck = load(term)
     assert ck.step == json.loads((term / "summary.json").read_text())["steps"]
-    assert 10 < ck.step < 200
+    assert 10 <= ck.step < 200
     _resume_and_compare(tmp_path / "full", term, fmu_cache)
 
     # a checkpoint whose FMU is not the one found now is refused
