@@ -71,8 +71,9 @@ def load(folder) -> Checkpoint:
     """The last checkpoint in output folder ``folder`` (CheckpointError naming what is wrong)."""
     path = Path(folder) / FILE
     if not path.is_file():
-        what = "is not a folder" if not Path(folder).is_dir() else f"has no {FILE}"
-        raise CheckpointError(f"{folder}: {what} (write one with undex run CASE --checkpoint-every N)")
+        if not Path(folder).is_dir():
+            raise CheckpointError(f"{folder}: not a folder (--resume takes the output folder of a run)")
+        raise CheckpointError(f"{folder}: has no {FILE} (a run writes one with --checkpoint-every N)")
     try:
         with h5py.File(path, "r") as f:
             if int(f.attrs.get("version", -1)) != VERSION:
