@@ -20,7 +20,6 @@ from . import fmu as fmu_module
 from .fmu import Unit, UnitError, default_cache, file_digest
 from .master import Master
 from .monitor import DivergenceError, DivergenceMonitor
-from .results import ResultsWriter
 
 
 class ContractError(ValueError):
@@ -231,8 +230,13 @@ def _probe_value(pr: Probe, master: Master) -> float:
 OPTIONAL_F = ("p_inc", "p_sca")
 
 
-def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -> dict:
-    """Run ``case``; returns the summary. Results go to ``case.output_dir``."""
+def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
+             checkpoint_every: int | None = None, resume=None) -> dict:
+    """Run ``case``; returns the summary. Results go to ``case.output_dir``.
+
+    ``checkpoint_every``: write a checkpoint every N communication steps; ``resume``: a
+    :class:`orchestrator.checkpoint.Checkpoint` of this output folder to continue from."""
+    from .checkpoint import Checkpointer
     t_wall = time.perf_counter()
     paths = paths or build_case(case, cache)
     t_build = time.perf_counter() - t_wall
@@ -251,6 +255,8 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
                     normal_cos_min=case.normal_cos_min, order=case.order, implicit=implicit)
     out = Path(case.output_dir)
     out.mkdir(parents=True, exist_ok=True)
+    ckpt = Checkpointer(out, checkpoint_every, resume)
+    ckpt.check_units((s, f))
     h5 = out / "results.h5"
     writer = None
     status, message = "completed", ""
@@ -290,7 +296,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
                  "fluid_guid": f.guid, "fluid_model": f.md.modelName, "dt": case.dt,
                  "coupling_order": case.order, "loads": case.loads, "same_mesh": same_mesh,
                  "scheme": case.scheme}
-        writer = ResultsWriter(h5, series, static=static, attrs=attrs)
+        writer = ckpt.results_writer(h5, series, static=static, attrs=attrs)
 
         def record():
             tic = time.perf_counter()
@@ -311,16 +317,23 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
             recorded[0] = done
             master.timers.output += time.perf_counter() - tic
 
-        record()
+        done = ckpt.restore(master)     # completed steps: 0 unless resumed from a checkpoint
+        recorded[0] = done - done % case.every
+        if done == 0:
+            record()
         n = case.n_steps
         bar = _progress(n, case.name, progress)
-        for step in range(1, n + 1):
+        if bar is not None:
+            bar.update(done)
+        for step in range(done + 1, n + 1):
             master.step(case.dt)
             monitor.check(master, step, case.dt)   # DivergenceError: the bad step is not recorded
             done = step
             if step % case.every == 0 or step == n:
                 record()
-            if fmu_module.STOP.is_set():
+            stop = fmu_module.STOP.is_set()
+            ckpt.after_step(step, master, writer, case, stopping=stop)    # a stop can be resumed
+            if stop:
                 raise KeyboardInterrupt
             if bar is not None:
                 bar.update(1)
@@ -344,6 +357,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
         summary = _summary(case, master, status, message, done, t_wall, t_build, h5)
         summary["stability"] = stability
         summary["divergence_check"] = monitor.summary() if monitor is not None else None
+        summary["checkpoint"] = ckpt.info()
         if writer is not None:
             writer.close(summary)
         (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
