@@ -298,8 +298,19 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
                  "scheme": case.scheme}
         writer = ckpt.results_writer(h5, series, static=static, attrs=attrs)
 
+        # output fields a probe reads that the master does not fetch every step (p_inc, p_sca):
+        # fetched before the probes are evaluated, so they are of the recorded step
+        stepped = {("fluid", "p"), ("structure", "u"), ("structure", "v")}
+        fetch = sorted({(p.side, p.field) for p in probes
+                        if (s if p.side == "structure" else f).role.field(p.field).causality
+                        == "output" and (p.side, p.field) not in stepped})
+        if case.fields:
+            fetch = sorted(set(fetch) | {("fluid", k) for k in f_opt})
+
         def record():
             tic = time.perf_counter()
+            for side, name in fetch:
+                (s if side == "structure" else f).get(name)
             data = {f"probes/{p.name}": _probe_value(p, master) for p in probes}
             Ff, Fs = master.force_balance()
             data["balance/force_fluid"] = Ff
@@ -312,7 +323,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
                 data["structure/v"] = master.v_s
                 data["fluid/p"] = master.p_f
                 for k in f_opt:
-                    data[f"fluid/{k}"] = f.get(k)
+                    data[f"fluid/{k}"] = f.fields[k]         # fetched above
             writer.append(master.t, data)
             recorded[0] = done
             master.timers.output += time.perf_counter() - tic
