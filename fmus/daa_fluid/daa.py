@@ -104,7 +104,7 @@ class DAAFluid:
     vma two, pwa none (module docstring).
     """
 
-    def __init__(self, mesh, *, rho, c, order="daa2c", wave: IncidentWave, substeps=1,
+    def __init__(self, mesh, *, rho, c, order="daa2", wave: IncidentWave, substeps=1,
                  p_atm=None, depth=None, gravity=9.81, p_vapour=None, free_surface=None,
                  operator_cache=None):
         """Cheap: validates and stores inputs; the BEM work happens in ``assemble()``.

@@ -33,7 +33,7 @@ class DAAFluidSlave(_base.UnitSlave):
     outputs = {"p": "p", "p_inc": "p_inc", "p_sca": "p_sca", "cavitating": "cavitating",
                "W_fluid": "work"}
     parameters = (
-        Param("order", "daa2c", "", "fluid model: pwa (plane wave), vma (virtual mass), daa1, daa2 (paper eq. 20), "
+        Param("order", "daa2", "", "fluid model: pwa (plane wave), vma (virtual mass), daa1, daa2 (paper eq. 20), "
               "daa2c (curvature-corrected, passive)",
               kind="String", choices=("pwa", "vma", "daa1", "daa2", "daa2c")),
         Param("substeps", 1, "", "fluid sub-steps per communication step", kind="Integer"),
