@@ -61,6 +61,8 @@ class Master:
         self.use_pressure = loads == "consistent" and structure.has("p")
         self.timers = Timers()
         self.work_interface = 0.0
+        #: a run's orchestrator.monitor.DivergenceMonitor (its state is part of get_state)
+        self.monitor = None
 
     # --- setup -------------------------------------------------------------------------------------
     def setup(self, params_s: dict, params_f: dict, t0: float = 0.0) -> None:
@@ -239,6 +241,8 @@ class Master:
                  if isinstance(v, (np.ndarray, int, float)) and not isinstance(v, bool)}
         if self.implicit is not None:
             state["implicit"] = self.implicit.get_state()
+        if self.monitor is not None:
+            state["monitor"] = self.monitor.get_state()
         # the units' exchange buffers: what the master last read or sent (e.g. a probe reads them)
         state["unit_fields"] = {u.name: {k: v.copy() for k, v in u.fields.items()} for u in (self.s, self.f)}
         return state
@@ -249,6 +253,9 @@ class Master:
         for k, v in state.items():
             if k == "implicit":
                 self.implicit.set_state(v)
+                continue
+            if k == "monitor":
+                self.monitor.set_state(v)
                 continue
             if k == "unit_fields":
                 for u in (self.s, self.f):

@@ -67,6 +67,15 @@ class DivergenceMonitor:
         p = master.f.get("p_inc")
         return float(np.dot(master.Af, p * p))
 
+    def get_state(self) -> dict:
+        """What the check accumulates over the run, for a checkpoint."""
+        return {"W_inc": self.W_inc, "work_max": self.work_max, "q_prev": self._q_prev,
+                "max_ratio": self.max_ratio}
+
+    def set_state(self, state: dict) -> None:
+        self.W_inc, self.work_max = state["W_inc"], state["work_max"]
+        self._q_prev, self.max_ratio = state["q_prev"], state["max_ratio"]
+
     def summary(self) -> dict:
         """The check's figures for summary.json: bound kind, W_inc (J), largest E / bound."""
         return {"bound": "incident energy" if self.impedance is not None else "interface work",

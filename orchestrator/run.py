@@ -268,7 +268,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
         master.setup(ps, pf, case.start)
         stability = explicit_stability(case, master)
         probes = _probes(case, master)
-        monitor = DivergenceMonitor(master)
+        monitor = master.monitor = DivergenceMonitor(master)
         f_opt = [k for k in OPTIONAL_F if f.has(k)]
         series = {f"probes/{p.name}": () for p in probes}
         series.update({"balance/force_fluid": (3,), "balance/force_structure": (3,),
@@ -363,6 +363,12 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
         raise
     except UnitError as exc:
         status, message = "failed", str(exc)
+        raise
+    except ValueError as exc:     # bad input found once the units are up (CaseError, StabilityError, ...)
+        status, message = "refused", str(exc)
+        raise
+    except Exception as exc:
+        status, message = "failed", f"{type(exc).__name__}: {exc}"
         raise
     finally:
         summary = _summary(case, master, status, message, done, t_wall, t_build, h5)

@@ -231,7 +231,6 @@ _RUN = textwrap.dedent("""
     import json, sys
     from orchestrator.case import load_case
     from orchestrator.fmu import UnitError
-from orchestrator.monitor import DivergenceError
     from orchestrator.run import run_case
     try:
         run_case(load_case(sys.argv[1], output_dir=sys.argv[2]), progress=False)
