@@ -115,15 +115,26 @@ def resolve(name_or_path: str) -> Path:
                     f"(shipped: {', '.join(sorted(cases))})")
 
 
-def load_case(name_or_path, *, output_dir=None) -> Case:
-    """Read and validate a case (file path or shipped case name)."""
+def read_case_data(name_or_path) -> tuple[Path, str, dict]:
+    """(path, text, TOML table) of a case file or shipped case name, not yet validated."""
     path = resolve(str(name_or_path))
     text = path.read_text()
     try:
-        data = tomllib.loads(text)
+        return path, text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load_case(name_or_path, *, output_dir=None) -> Case:
+    """Read and validate a case (file path or shipped case name)."""
+    path, text, data = read_case_data(name_or_path)
     return parse_case(data, path, text, output_dir=output_dir)
+
+
+def case_from_dict(data: dict, path, *, text: str = "", output_dir=None) -> Case:
+    """Validate a case given as its TOML table (e.g. a case read by ``read_case_data`` and then
+    modified); ``path`` is where relative paths are resolved from and what messages name."""
+    return parse_case(data, Path(path), text, output_dir=output_dir)
 
 
 class _Reader:

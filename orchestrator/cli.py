@@ -1,4 +1,4 @@
-"""Command line: ``undex run|build|check|cases`` (also ``python -m orchestrator``).
+"""Command line: ``undex run|build|check|cases|sweep`` (also ``python -m orchestrator``).
 
 Exit codes: 0 success; 1 a unit failed during the run (results so far are saved); 2 bad input
 (case file, FMU, mesh, parameter: the message names it); 130 interrupted.
@@ -30,6 +30,16 @@ def _parser():
     c.add_argument("fmu")
     c.add_argument("--role", required=True, choices=["structure", "fluid"])
     sub.add_parser("cases", help="list the shipped cases")
+    w = sub.add_parser("sweep", help="run the members of a sweep file on dask.distributed")
+    w.add_argument("sweep", help="sweep file (TOML)")
+    w.add_argument("--scheduler", help="address of an existing Dask cluster, e.g. tcp://host:8786 "
+                   "(default: a LocalCluster on this machine)")
+    w.add_argument("--workers", type=int, help="LocalCluster worker processes (default: one per core, "
+                   "at most one per member)")
+    w.add_argument("--resume", action="store_true", help="skip the members completed earlier")
+    w.add_argument("--out", help="output folder (default: the sweep's [output] dir)")
+    w.add_argument("--cache", help="FMU cache folder (as for run)")
+    w.add_argument("--no-plots", action="store_true", help="no PNG plots (per member and sweep)")
     return ap
 
 
@@ -51,6 +61,8 @@ def main(argv=None) -> int:
             for name, path in sorted(shipped_cases().items()):
                 print(f"{name:32s} {load_case(path).description}")
             return 0
+        if args.cmd == "sweep":
+            return _sweep(args)
         from .case import load_case
         if args.cmd == "build":
             from .run import build_case
@@ -86,6 +98,26 @@ def main(argv=None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         raise
+
+
+def _sweep(args) -> int:
+    """``undex sweep``: 0 all members completed, 1 some failed (the others are kept)."""
+    import signal
+
+    from .sweep import load_sweep, run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        from .case import CaseError
+        raise CaseError(f"--workers: expected >= 1, got {args.workers}")
+    sweep = load_sweep(args.sweep, output_dir=args.out)
+
+    def stop(signum, frame):          # SIGTERM stops like Ctrl-C: the table of what finished
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, stop)
+    res = run_sweep(sweep, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                    cache=args.cache, plots=False if args.no_plots else None)
+    print(f"{sweep.name}: {res['status']} -> {res['csv']}")
+    return 0 if set(res["status"]) == {"completed"} else 1
 
 
 if __name__ == "__main__":
