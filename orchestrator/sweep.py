@@ -395,7 +395,8 @@ def prepare_operators(members, paths, *, log=print) -> list[dict]:
         dt = time.perf_counter() - tic
         rec = {"fmu": str(fmu), "n_panels": int(mesh.n_cells), "file": str(f),
                "found": existed, "seconds": dt,
-               "inode": f.stat().st_ino if f.is_file() else None}
+               "inode": f.stat().st_ino if f.is_file() else None,
+               "mtime_ns": f.stat().st_mtime_ns if f.is_file() else None}
         log(f"  BEM operator {mesh.n_cells} panels: {'found in' if existed else 'assembled into'} "
             f"{f.parent} ({dt:.1f} s)")
         out.append(rec)
@@ -442,7 +443,20 @@ def run_member(payload: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - every member error is reported by name in sweep.csv
         rec["message"] = f"{type(exc).__name__}: {exc}"
         rec["wall_time"] = time.perf_counter() - tic
+        _mark_failed(Path(case.output_dir) / "summary.json", rec["message"])
     return rec
+
+
+def _mark_failed(path: Path, message: str):
+    """Make a failed member's summary.json say so (run_case may have written it before the error
+    surfaced, e.g. a StabilityError after setup), so that --resume runs it again."""
+    try:
+        summ = json.loads(path.read_text())
+    except (OSError, ValueError):
+        summ = {}
+    summ.update(status="failed", message=message)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(summ, indent=1, default=_json_default))
 
 
 def _worker_address() -> str:
@@ -595,12 +609,19 @@ def run_sweep(sweep: Sweep, *, scheduler=None, workers=None, resume=False, cache
                 log(_line(sweep, name, rec))
                 write_tables(state)
     except KeyboardInterrupt:
-        for r in records.values():
-            if r["status"] in ("pending", "submitted"):
-                r["status"], r["message"] = "cancelled", "interrupted before it finished"
         state["interrupted"] = True
         _close(client, cluster)
         client = cluster = None
+        for m in sweep.members:
+            r = records[m.name]
+            if r["status"] in ("pending", "submitted"):
+                # finished on its worker, but the result had not reached us yet
+                done = _completed(m)
+                if done:
+                    done["message"] = "completed (found in its folder after the interrupt)"
+                    done.pop("resumed")
+                records[m.name] = done or {**r, "status": "cancelled",
+                                           "message": "interrupted before it finished"}
         write_tables(state)
         log(table(state))
         raise
@@ -689,8 +710,9 @@ def write_tables(state) -> dict:
     return result
 
 
-def _fmt(x):
-    return "" if x is None else f"{x:.6g}"
+def _fmt(x, short=False):
+    """A number for sweep.csv (full precision) or the printed table (``short``)."""
+    return "" if x is None else (f"{x:.6g}" if short else repr(float(x)))
 
 
 def table(state) -> str:
@@ -703,7 +725,7 @@ def table(state) -> str:
         r = records[m.name]
         rows.append([m.name] + [_tomlish(m.values[v.key]) for v in sweep.vary]
                     + [r["status"], "" if r.get("wall_time") is None else f"{r['wall_time']:.1f}"]
-                    + [_fmt(r.get("probes", {}).get(p, {}).get("peak")) for p in probes])
+                    + [_fmt(r.get("probes", {}).get(p, {}).get("peak"), True) for p in probes])
     widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
     fmt = "  ".join(f"{{:{w}}}" for w in widths)
     return "\n".join([fmt.format(*head)] + [fmt.format(*map(str, r)) for r in rows])
@@ -727,7 +749,7 @@ def plot_sweep(state) -> list[Path]:
     for p in _probe_names(sweep):
         fig, axs = plt.subplots(1, len(axes_keys), figsize=(4.2 * len(axes_keys), 3.4), squeeze=False)
         for ax, key in zip(axs[0], axes_keys):
-            if key.startswith("shock factor"):
+            if key.startswith("shock factor") or sweep.mode == "zip":
                 groups = {(): done}
             else:
                 others = [v.key for v in sweep.vary if v.key != key]

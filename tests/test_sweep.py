@@ -1,0 +1,373 @@
+"""``undex sweep`` on dask.distributed (issue 16): members against the Taylor-plate closed form on a
+LocalCluster and on a real ``dask scheduler`` + ``dask worker``; a member failing alone; validation
+before anything runs; resume after an interrupt; one BEM assembly shared by every member.
+
+Taylor-plate tolerance: each member runs with dt = t*/1000 (t* the closed-form peak time), the step
+of tests/test_taylor_plate.py, whose peaks are within 0.5 % for β = 3, 10, 30. The staggering lag is
+first order: measured while writing this test at dt = t*/500, the peak-time error was 0.6 % at β = 30
+(0.2 % at β = 3), so about 0.3 % at t*/1000; sweep.csv reports the largest sample (no
+interpolation), which moves the peak time by at most dt/2 = 0.05 % of t* more and the flat peak value
+by far less. Hence 0.5 % for both.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.sweep import (charge_geometry, load_sweep, local_cluster, run_sweep,
+                                shock_factors)
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_taylor_plate import taylor  # noqa: E402  (closed form: mass per area, t*, v*)
+
+REPO = Path(__file__).resolve().parents[1]
+BETAS = (3, 10, 30)
+
+TAYLOR_CASE = """
+[case]
+name = "taylor_sweep"
+[structure]
+unit = "rigid_body"
+mesh = { generator = "plate", lx = 1.0, ly = 1.0, nx = 3, ny = 3, normal = [-1.0, 0.0, 0.0] }
+parameters = { surface_density = 100.0 }
+[fluid]
+unit = "plane_wave"
+parameters = { rho = 1000.0, c = 1500.0, P0 = 1.0e6, theta = 2.0e-4, direction = [1.0, 0.0, 0.0] }
+[coupling]
+dt = 2.0e-7
+[time]
+end = 3.0e-4
+[[probes]]
+name = "v"
+field = "v"
+point = [0.0, 0.0, 0.0]
+component = "x"
+[output]
+plots = false
+fields = false
+"""
+
+
+def _write(folder: Path, name: str, text: str) -> Path:
+    p = folder / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def taylor_sweep(folder: Path, out="out") -> Path:
+    """A zip sweep of three Taylor plates, β = 3, 10, 30, each with dt = t*/1000 and end = 2 t*."""
+    _write(folder, "taylor.toml", TAYLOR_CASE)
+    ms, dts, ends = [], [], []
+    for b in BETAS:
+        m, t_star, _ = taylor(b)
+        ms.append(m)
+        dts.append(t_star / 1000)
+        ends.append(2 * t_star)
+    return _write(folder, "sweep.toml", f"""
+        [sweep]
+        name = "taylor_beta"
+        case = "taylor.toml"
+        mode = "zip"
+        [[sweep.vary]]
+        key = "structure.parameters.surface_density"
+        values = {ms!r}
+        [[sweep.vary]]
+        key = "coupling.dt"
+        values = {dts!r}
+        [[sweep.vary]]
+        key = "time.end"
+        values = {ends!r}
+        [output]
+        dir = "{folder / out}"
+        """)
+
+
+def _rows(csv_path) -> list[dict]:
+    with open(csv_path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def check_taylor(result):
+    rows = _rows(result["csv"])
+    assert [r["member"] for r in rows] == ["m000", "m001", "m002"]
+    for r, b in zip(rows, BETAS):
+        m, t_star, v_star = taylor(b)
+        assert r["status"] == "completed", r
+        assert float(r["structure.parameters.surface_density"]) == m
+        assert abs(float(r["v.peak"]) - v_star) / v_star < 0.005, (b, r)
+        assert abs(float(r["v.t_peak"]) - t_star) / t_star < 0.005, (b, r)
+        assert float(r["wall_time_s"]) > 0
+    for mem in result["members"]:
+        assert (Path(mem["dir"]) / "results.h5").is_file()
+        assert json.loads((Path(mem["dir"]) / "summary.json").read_text())["status"] == "completed"
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """One LocalCluster (2 single-threaded workers, 1 BLAS thread) shared by this module's tests."""
+    c = local_cluster(2, 1, retries=2)
+    yield c
+    c.close()
+
+
+def test_taylor_sweep_local_cluster(tmp_path, fmu_cache):
+    res = run_sweep(load_sweep(taylor_sweep(tmp_path)), workers=2, cache=fmu_cache)
+    check_taylor(res)
+    assert res["cluster"]["workers"] == 2
+    assert (tmp_path / "out" / "sweep_v.png").is_file()
+    assert json.loads((tmp_path / "out" / "sweep.json").read_text())["status"] == {"completed": 3}
+
+
+def test_worker_threads_set_before_numpy(cluster):
+    from distributed import Client
+
+    def threads():
+        import numba
+        return {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                               "MKL_NUM_THREADS")}, numba.config.NUMBA_NUM_THREADS
+    with Client(cluster) as client:
+        got = client.run(threads)
+    assert len(got) == 2
+    for env, numba_threads in got.values():
+        assert env == {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        assert numba_threads == 1        # read by numba at import: the variable was set before
+
+
+def test_taylor_sweep_external_scheduler_and_worker(tmp_path, fmu_cache):
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    sched_file = tmp_path / "scheduler.json"
+    procs = []
+    try:
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--scheduler-file", str(sched_file)],
+            cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert sched_file.exists(), "dask scheduler did not start within 60 s"
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "dask", "worker", "--scheduler-file", str(sched_file),
+             "--nthreads", "1", "--nworkers", "1", "--no-dashboard", "--local-directory",
+             str(tmp_path / "dask-worker")],
+            cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        address = json.loads(sched_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        from distributed import Client
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(1, timeout=60)
+        res = run_sweep(load_sweep(taylor_sweep(tmp_path)), scheduler=address, cache=fmu_cache)
+        check_taylor(res)
+        assert res["cluster"] == {"scheduler": address}
+        assert {m["pid"] for m in res["members"]} - {os.getpid()}     # ran in the worker process
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+
+
+def test_member_with_a_bad_value_fails_alone(tmp_path, fmu_cache, cluster):
+    _write(tmp_path, "taylor.toml", TAYLOR_CASE)
+    # 0.01 kg/m2 passes the case checks but is far beyond the explicit limit (rho c dt/m = 30):
+    # the run refuses it, the other members go on.
+    s = _write(tmp_path, "bad.toml", f"""
+        [sweep]
+        name = "bad_member"
+        case = "taylor.toml"
+        [[sweep.vary]]
+        key = "structure.parameters.surface_density"
+        values = [100.0, 0.01, 30.0]
+        [output]
+        dir = "{tmp_path / 'bad'}"
+        """)
+    res = run_sweep(load_sweep(s), scheduler=cluster.scheduler_address, cache=fmu_cache)
+    rows = _rows(res["csv"])
+    assert [r["status"] for r in rows] == ["completed", "failed", "completed"]
+    assert "StabilityError" in rows[1]["message"] and "dt" in rows[1]["message"]
+    assert rows[1]["v.peak"] == ""
+    assert float(rows[0]["v.peak"]) > 0 and float(rows[2]["v.peak"]) > 0
+    summ = json.loads((tmp_path / "bad" / "m001" / "summary.json").read_text())
+    assert summ["status"] == "failed"            # so that --resume runs it again
+
+
+@pytest.mark.parametrize("key, value, named", [
+    ("structure.parameters.thickness", -0.01, "[structure.parameters] thickness"),
+    ("coupling.order", "backwards", "[coupling] order"),
+    ("fluid.parameters.no_such_parameter", 1.0, "no parameter 'no_such_parameter'"),
+])
+def test_bad_key_or_value_exits_2_before_anything_runs(tmp_path, capsys, fmu_cache, key, value,
+                                                       named):
+    _write(tmp_path, "taylor.toml", TAYLOR_CASE)
+    s = _write(tmp_path, "s.toml", f"""
+        [sweep]
+        case = "taylor.toml"
+        [[sweep.vary]]
+        key = "{key}"
+        values = [{json.dumps(value)}]
+        [output]
+        dir = "{tmp_path / 'o'}"
+        """)
+    assert main(["sweep", str(s), "--cache", str(fmu_cache)]) == 2
+    err = capsys.readouterr().err
+    assert "member m000" in err and named in err and "Traceback" not in err
+    assert not (tmp_path / "o" / "m000").exists()
+
+
+def test_resume_after_interrupt(tmp_path, fmu_cache):
+    _write(tmp_path, "taylor.toml", TAYLOR_CASE)
+    # four members of 2,500 steps on one worker, one after the other
+    s = _write(tmp_path, "long.toml", f"""
+        [sweep]
+        name = "long"
+        case = "taylor.toml"
+        [[sweep.vary]]
+        key = "fluid.parameters.P0"
+        values = [1.0e6, 2.0e6, 3.0e6, 4.0e6]
+        [[sweep.vary]]
+        key = "time.end"
+        values = [5.0e-4]
+        [output]
+        dir = "{tmp_path / 'long'}"
+        """)
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "sweep", str(s), "--workers", "1",
+                          "--cache", str(fmu_cache), "--no-plots"], cwd=REPO, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = tmp_path / "long" / "m000" / "summary.json"
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and p.poll() is None:
+            try:
+                if json.loads(first.read_text())["status"] == "completed":
+                    break
+            except (OSError, ValueError, KeyError):
+                pass
+            time.sleep(0.05)
+        assert p.poll() is None, "the sweep ended before it could be interrupted"
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, err
+    assert "cancelled" in out and "m000" in out     # the table of what finished
+    rows = {r["member"]: r for r in _rows(tmp_path / "long" / "sweep.csv")}
+    assert rows["m000"]["status"] == "completed"
+    assert "cancelled" in {r["status"] for r in rows.values()}
+    h5 = tmp_path / "long" / "m000" / "results.h5"
+    before = h5.stat().st_mtime_ns
+    res = run_sweep(load_sweep(s), resume=True, workers=2, cache=fmu_cache, plots=False)
+    assert res["status"] == {"completed": 4}
+    assert h5.stat().st_mtime_ns == before                      # not run again
+    recs = {m["member"]: m for m in res["members"]}
+    assert recs["m000"].get("resumed") is True
+    assert not any(recs[k].get("resumed") for k in ("m001", "m002", "m003"))
+    peaks = [float(_rows(res["csv"])[i]["v.peak"]) for i in range(4)]
+    assert peaks == pytest.approx(peaks[0] * np.arange(1, 5), rel=1e-9)   # linear in P0
+
+
+def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatch):
+    monkeypatch.setenv("UNDEX_CACHE", str(tmp_path / "undex_cache"))
+    _write(tmp_path, "sphere.toml", """
+        [structure]
+        unit = "rigid_body"
+        mesh = { generator = "sphere", radius = 1.0, n_cells_target = 150 }
+        parameters = { mass = 4000.0 }
+        [fluid]
+        unit = "daa_fluid"
+        parameters = { rho = 1000.0, c = 1500.0, order = "daa2", theta = 1.0e-4, P0 = 1.0e6, direction = [1.0, 0.0, 0.0], standoff = [-1.0, 0.0, 0.0] }
+        [coupling]
+        dt = 2.0e-5
+        loads = "conservative"
+        [time]
+        end = 1.0e-3
+        [[probes]]
+        name = "vx"
+        field = "v"
+        point = [1.0, 0.0, 0.0]
+        component = "x"
+        [output]
+        plots = false
+        fields = false
+        """)
+    s = _write(tmp_path, "s.toml", f"""
+        [sweep]
+        case = "sphere.toml"
+        [[sweep.vary]]
+        key = "fluid.parameters.P0"
+        values = [1.0e6, 2.0e6, 3.0e6, 4.0e6]
+        [output]
+        dir = "{tmp_path / 'o'}"
+        """)
+    res = run_sweep(load_sweep(s), scheduler=cluster.scheduler_address, cache=fmu_cache)
+    assert res["status"] == {"completed": 4}
+    (op,) = res["operators"]             # one distinct mesh: one assembly, in the client
+    assert op["found"] is False
+    files = list((tmp_path / "undex_cache" / "bem").glob("bem-*.npz"))
+    assert [str(f) for f in files] == [op["file"]]
+    st = files[0].stat()
+    # a member that assembled would have replaced the file (os.replace: a new inode); the members
+    # did read it (a cache hit touches the file after the client wrote it)
+    assert st.st_ino == op["inode"]
+    assert st.st_mtime_ns > op["mtime_ns"]
+    assert {m["pid"] for m in res["members"]} - {os.getpid()}
+
+
+def test_charge_geometry_and_shock_factors():
+    xc, e = charge_geometry([1.0, 2.0, 3.0], 4.0, angle=0.0)
+    assert np.allclose(e, [1, 0, 0]) and np.allclose(xc, [-3.0, 2.0, 3.0])
+    xc, e = charge_geometry([0.0, 0.0, 0.0], 2.0, angle=90.0, axis=[1, 0, 0], toward=[1, 0, 1])
+    assert np.allclose(e, [0, 0, 1]) and np.allclose(xc, [0, 0, -2.0])   # right under the target
+    xc, e = charge_geometry([0.0, 0.0, 0.0], 2.0, angle=30.0)
+    assert np.allclose(e, [math.cos(math.pi / 6), 0, 0.5])
+    # W = 100 kg at 5 m straight below: √W/R = 2, KSF = SF (1 + sin 90°)/2 = SF
+    sf = shock_factors(100.0, [0, 0, -5.0], [0, 0, 0], structure_points=[[0, 0, -1.0], [0, 0, 0]])
+    assert sf["shock_factor"] == pytest.approx(2.0)
+    assert sf["keel_shock_factor"] == pytest.approx(2.0)
+    assert sf["hull_shock_factor"] == pytest.approx(10 / 4)           # nearest hull point at 4 m
+    side = shock_factors(100.0, [-5.0, 0, 0], [0, 0, 0])              # level with the target
+    assert side["keel_shock_factor"] == pytest.approx(1.0)            # (1 + sin 0)/2 = 1/2
+    with pytest.raises(ValueError, match="distance"):
+        charge_geometry([0, 0, 0], -1.0)
+
+
+def test_charge_sweep_sets_the_fluid(tmp_path):
+    s = _write(tmp_path, "c.toml", """
+        [sweep]
+        case = "paper_5_1_longitudinal"
+        [sweep.charge]
+        target = [-0.7, 0.0, 0.0]
+        distance = 5.0
+        W = 1.0
+        [[sweep.vary]]
+        key = "charge.angle"
+        values = [0.0, 90.0]
+        [[sweep.vary]]
+        key = "charge.W"
+        values = [1.0, 4.0]
+        """)
+    sw = load_sweep(s)
+    assert [m.values for m in sw.members] == [{"charge.angle": a, "charge.W": w}
+                                             for a in (0.0, 90.0) for w in (1.0, 4.0)]
+    p = sw.members[3].case.fluid.parameters
+    assert p["W"] == 4.0 and p["standoff"] == [-0.7, 0.0, 0.0]
+    assert np.allclose(p["direction"], [0, 0, 1]) and np.allclose(p["charge"], [-0.7, 0, -5.0])
+    assert "charge.angle = 90.0" in sw.members[3].case.text
