@@ -15,6 +15,7 @@ A sweep file (TOML) names a base case and the variations as dotted keys into it:
     [output]
     dir = "results/standoff_study"
 
+``[sweep] set = { "dotted.key" = value, ... }`` changes the base case for every member.
 Optionally ``[sweep.charge]`` places a charge by standoff distance and attack angle (see
 :func:`charge_geometry`); its fields can be varied as ``charge.distance``, ``charge.angle``,
 ``charge.W``. Every member is validated like a case, its FMUs built and checked and its BEM operators
@@ -75,6 +76,7 @@ class Sweep:
     vary: list
     output_dir: Path
     retries: int
+    fixed: dict = field(default_factory=dict)     # [sweep] set: dotted key -> value, every member
     members: list = field(default_factory=list)
 
 
@@ -167,13 +169,26 @@ def _set_key(data: dict, key: str, value, where: str):
         node[last] = value
 
 
+def shipped_sweeps() -> dict[str, Path]:
+    """Example sweep files installed with the package (orchestrator/sweeps), by name."""
+    from importlib import resources
+    root = resources.files("orchestrator") / "sweeps"
+    return {p.name[:-5]: Path(str(p)) for p in root.iterdir() if p.name.endswith(".toml")}
+
+
 def load_sweep(path, *, output_dir=None) -> Sweep:
-    """Read a sweep file and validate every member like a case (SweepError names what is wrong)."""
+    """Read a sweep file (or a shipped sweep's name) and validate every member like a case
+    (SweepError names what is wrong)."""
     import tomllib
 
     path = Path(path)
     if not path.is_file():
-        raise SweepError(f"{path}: sweep file not found")
+        shipped = shipped_sweeps()
+        if str(path) in shipped:
+            path = shipped[str(path)]
+        else:
+            raise SweepError(f"{path}: sweep file not found (shipped sweeps: "
+                             f"{', '.join(sorted(shipped)) or 'none'})")
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
@@ -187,6 +202,7 @@ def load_sweep(path, *, output_dir=None) -> Sweep:
     mode = sw.get("mode", str, "grid", check=lambda v: None if v in MODES else
                   f"expected one of {', '.join(MODES)}, got {v!r}")
     retries = sw.get("retries", int, 2, check=lambda v: None if v >= 0 else f"expected >= 0, got {v}")
+    fixed = sw.get("set", dict, {}, expected='a table of dotted keys, e.g. { "fluid.parameters.W" = 2.0 }')
     raw_vary = sw.get("vary", list, expected="a list of [[sweep.vary]] tables")
     charge_tab = sw.get("charge", dict, None)
     sw.finish()
@@ -223,10 +239,14 @@ def load_sweep(path, *, output_dir=None) -> Sweep:
         base_path, base_text, base_data = read_case_data(str(base_ref))
     except CaseError as exc:
         raise SweepError(f"{path}: [sweep] case: {exc}") from None
-    root = Path(output_dir) if output_dir else (Path(odir) if Path(odir).is_absolute()
-                                                 else Path(odir))
+    root = Path(output_dir) if output_dir else Path(odir)
+    for key in fixed:
+        if key in FIXED_KEYS or key.startswith("charge.") or any(v.key == key for v in vary):
+            raise sw.err("set", f"{key!r}: cannot be set here (varied, a charge key or decided by "
+                                "the sweep)")
+        _set_key(base_data, key, fixed[key], f"{path}: [sweep] set")
     sweep = Sweep(path=path, name=name, base=base_path, mode=mode, vary=vary, output_dir=root,
-                  retries=retries)
+                  retries=retries, fixed=fixed)
     combos = (list(itertools.product(*(v.values for v in vary))) if mode == "grid"
               else list(zip(*(v.values for v in vary))))
     width = max(3, len(str(len(combos) - 1)))
@@ -251,6 +271,7 @@ def _member(sweep, mname, values, base_path, base_text, base_data, charge_tab) -
     if charge is not None:
         geo = _apply_charge(data, charge, values, where, sweep.path)
     lines = [f"# sweep {sweep.name!r} ({sweep.path}), member {mname}:"]
+    lines += [f"#   {k} = {_tomlish(v)}  (every member)" for k, v in sweep.fixed.items()]
     lines += [f"#   {k} = {_tomlish(v)}" for k, v in values.items()]
     if geo is not None:
         lines += [f"#   (charge) fluid.parameters.{k} = {_tomlish(v)}" for k, v in geo["set"].items()]

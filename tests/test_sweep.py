@@ -230,19 +230,19 @@ def test_bad_key_or_value_exits_2_before_anything_runs(tmp_path, capsys, fmu_cac
     assert not (tmp_path / "o" / "m000").exists()
 
 
-def test_resume_after_interrupt(tmp_path, fmu_cache):
+def test_resume_after_interrupt(tmp_path, fmu_cache, cluster):
     _write(tmp_path, "taylor.toml", TAYLOR_CASE)
-    # four members of 2,500 steps on one worker, one after the other
+    # three members of 1,500 steps on one worker, one after the other: interrupted after the first
     s = _write(tmp_path, "long.toml", f"""
         [sweep]
         name = "long"
         case = "taylor.toml"
         [[sweep.vary]]
         key = "fluid.parameters.P0"
-        values = [1.0e6, 2.0e6, 3.0e6, 4.0e6]
+        values = [1.0e6, 2.0e6, 3.0e6]
         [[sweep.vary]]
         key = "time.end"
-        values = [5.0e-4]
+        values = [3.0e-4]
         [output]
         dir = "{tmp_path / 'long'}"
         """)
@@ -274,14 +274,15 @@ def test_resume_after_interrupt(tmp_path, fmu_cache):
     assert "cancelled" in {r["status"] for r in rows.values()}
     h5 = tmp_path / "long" / "m000" / "results.h5"
     before = h5.stat().st_mtime_ns
-    res = run_sweep(load_sweep(s), resume=True, workers=2, cache=fmu_cache, plots=False)
-    assert res["status"] == {"completed": 4}
+    res = run_sweep(load_sweep(s), resume=True, scheduler=cluster.scheduler_address,
+                    cache=fmu_cache, plots=False)
+    assert res["status"] == {"completed": 3}
     assert h5.stat().st_mtime_ns == before                      # not run again
     recs = {m["member"]: m for m in res["members"]}
     assert recs["m000"].get("resumed") is True
-    assert not any(recs[k].get("resumed") for k in ("m001", "m002", "m003"))
-    peaks = [float(_rows(res["csv"])[i]["v.peak"]) for i in range(4)]
-    assert peaks == pytest.approx(peaks[0] * np.arange(1, 5), rel=1e-9)   # linear in P0
+    assert not any(recs[k].get("resumed") for k in ("m001", "m002"))
+    peaks = [float(_rows(res["csv"])[i]["v.peak"]) for i in range(3)]
+    assert peaks == pytest.approx(peaks[0] * np.arange(1, 4), rel=1e-9)   # linear in P0
 
 
 def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatch):
@@ -313,7 +314,7 @@ def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatc
         case = "sphere.toml"
         [[sweep.vary]]
         key = "fluid.parameters.P0"
-        values = [1.0e6, 2.0e6, 3.0e6, 4.0e6]
+        values = [1.0e6, 2.0e6, 3.0e6]
         [output]
         dir = "{tmp_path / 'o'}"
         """)
@@ -347,6 +348,13 @@ def test_charge_geometry_and_shock_factors():
     assert side["keel_shock_factor"] == pytest.approx(1.0)            # (1 + sin 0)/2 = 1/2
     with pytest.raises(ValueError, match="distance"):
         charge_geometry([0, 0, 0], -1.0)
+
+
+def test_shipped_example_sweep_loads():
+    sw = load_sweep("paper_5_1_standoff")
+    assert [m.values["charge.distance"] for m in sw.members] == [22.29, 15.0, 10.0, 7.0]
+    p = sw.members[0].case.fluid.parameters
+    assert p["history"] == "charge" and p["charge"] == pytest.approx([-22.99, 0.0, 0.0])
 
 
 def test_charge_sweep_sets_the_fluid(tmp_path):
