@@ -1,0 +1,102 @@
+"""Benchmark: ``undex sweep`` of the default case (issue 16).
+
+Runs N members (default 8) of paper_5_1_longitudinal (the incident peak P0 varied by ±10 %, so every
+member has the same mesh) twice on this machine, in one process run:
+
+  * sequentially: ``run_case`` member after member in this process, as N ``undex run`` calls would
+    (the first assembles the BEM operator into the operator cache, the others reuse it);
+  * on the LocalCluster of ``undex sweep`` (default workers), the operator assembled once in the
+    client before the members are submitted;
+
+and prints each wall time (FMU builds excluded: both use the same built FMUs), the speed-up, the
+operator assembly time, and the setup saved by the shared operator: the members' setup phase with
+the operator assembled (cold) vs reused (warm), times the N - 1 members that did not assemble.
+
+    python tests/benchmarks/bench_sweep.py [--members 8] [--steps 2000] [--workers N]
+
+``--steps`` shortens every member (``time.end = steps * dt``); the default is the full case.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--members", type=int, default=8)
+    ap.add_argument("--steps", type=int, default=None, help="steps per member (default: the case's)")
+    ap.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: cores)")
+    args = ap.parse_args()
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
+    os.environ.setdefault("UNDEX_CACHE", str(tmp / "undex_cache"))
+    from orchestrator.fmu import default_cache
+    from orchestrator.run import build_case, run_case
+    from orchestrator.sweep import load_sweep, run_sweep
+
+    P0 = np.linspace(0.9, 1.1, args.members) * 1.57e6
+    end = "" if args.steps is None else f"""
+        [[sweep.vary]]
+        key = "time.end"
+        values = [{args.steps * 1.0e-6!r}]"""
+    sfile = tmp / "bench.toml"
+    sfile.write_text(f"""
+[sweep]
+name = "bench"
+case = "paper_5_1_longitudinal"
+[[sweep.vary]]
+key = "fluid.parameters.P0"
+values = {[float(p) for p in P0]!r}
+{end}
+[output]
+dir = "{tmp / 'sweep'}"
+""")
+    bem_dir = default_cache() / "bem"
+    sweep = load_sweep(sfile)
+    cache = tmp / "fmus"
+    t = time.perf_counter()
+    paths = build_case(sweep.members[0].case, cache)
+    print(f"{args.members} members of {sweep.members[0].case.n_steps} steps; FMUs built in "
+          f"{time.perf_counter() - t:.1f} s")
+
+    # sequential: member after member, as repeated `undex run` (operator cache cold at the start)
+    shutil.rmtree(bem_dir, ignore_errors=True)
+    setups = []
+    t = time.perf_counter()
+    for m in sweep.members:
+        m.case.output_dir = tmp / "seq" / m.name
+        s = run_case(m.case, cache=cache, progress=False, paths=paths, plots=False)
+        setups.append(s["timers"]["setup"])
+    t_seq = time.perf_counter() - t
+    print(f"sequential: {t_seq:.1f} s ({t_seq / args.members:.1f} s per member); member setup "
+          f"cold (assembling) {setups[0]:.2f} s, warm (reusing) {np.mean(setups[1:]):.2f} s")
+
+    # LocalCluster: the operator assembled once in the client, members on the workers
+    shutil.rmtree(bem_dir, ignore_errors=True)
+    sweep = load_sweep(sfile)
+    t = time.perf_counter()
+    res = run_sweep(sweep, workers=args.workers, cache=cache, plots=False, log=lambda *a: None)
+    t_par = time.perf_counter() - t
+    assert res["status"] == {"completed": args.members}, res["status"]
+    (op,) = res["operators"]
+    warm = [m["setup_time"] for m in res["members"]]
+    print(f"LocalCluster ({res['cluster']['workers']} workers x 1 thread, BLAS/numba "
+          f"{res['cluster']['blas_threads']}): {t_par:.1f} s incl. cluster start and the operator "
+          f"assembly ({op['seconds']:.1f} s in the client); speed-up {t_seq / t_par:.2f}")
+    print(f"member setup on the workers (operator reused): {np.mean(warm):.2f} s mean, "
+          f"{np.max(warm):.2f} s max")
+    saved = (setups[0] - np.mean(setups[1:])) * (args.members - 1)
+    print(f"setup saved by the shared operator: {setups[0] - np.mean(setups[1:]):.2f} s per member, "
+          f"{saved:.1f} s for the {args.members - 1} members that did not assemble")
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
