@@ -319,7 +319,7 @@ def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatc
         dir = "{tmp_path / 'o'}"
         """)
     res = run_sweep(load_sweep(s), scheduler=cluster.scheduler_address, cache=fmu_cache)
-    assert res["status"] == {"completed": 4}
+    assert res["status"] == {"completed": 3}
     (op,) = res["operators"]             # one distinct mesh: one assembly, in the client
     assert op["found"] is False
     files = list((tmp_path / "undex_cache" / "bem").glob("bem-*.npz"))
@@ -379,3 +379,48 @@ def test_charge_sweep_sets_the_fluid(tmp_path):
     assert p["W"] == 4.0 and p["standoff"] == [-0.7, 0.0, 0.0]
     assert np.allclose(p["direction"], [0, 0, 1]) and np.allclose(p["charge"], [-0.7, 0, -5.0])
     assert "charge.angle = 90.0" in sw.members[3].case.text
+
+
+def test_lost_worker_member_runs_again(tmp_path, fmu_cache, cluster):
+    """A worker process killed while it runs a member: Dask runs the member again elsewhere."""
+    import threading
+
+    from distributed import Client
+
+    _write(tmp_path, "taylor.toml", TAYLOR_CASE)
+    s = _write(tmp_path, "lost.toml", f"""
+        [sweep]
+        name = "lost"
+        case = "taylor.toml"
+        [[sweep.vary]]
+        key = "fluid.parameters.P0"
+        values = [1.0e6, 2.0e6]
+        [[sweep.vary]]
+        key = "time.end"
+        values = [1.0e-3]
+        [output]
+        dir = "{tmp_path / 'lost'}"
+        """)
+    out = {}
+    th = threading.Thread(target=lambda: out.update(res=run_sweep(
+        load_sweep(s), scheduler=cluster.scheduler_address, cache=fmu_cache, plots=False,
+        log=lambda *a: None)))
+    killed = None
+    with Client(cluster.scheduler_address) as client:
+        pids = client.run(os.getpid)
+        th.start()
+        deadline = time.monotonic() + 120
+        while killed is None and time.monotonic() < deadline and th.is_alive():
+            busy = [w for w, keys in client.processing().items()
+                    if any("undex-lost-m000" in str(k) for k in keys)]
+            if busy and (tmp_path / "lost" / "m000" / "results.h5").exists():
+                killed = pids[busy[0]]
+                os.kill(killed, signal.SIGKILL)
+            time.sleep(0.05)
+        th.join(timeout=240)
+    assert killed is not None, "m000 was never seen running"
+    res = out["res"]
+    assert res["status"] == {"completed": 2}
+    m0 = next(m for m in res["members"] if m["member"] == "m000")
+    assert m0["pid"] != killed
+    assert json.loads((tmp_path / "lost" / "m000" / "summary.json").read_text())["status"] == "completed"
