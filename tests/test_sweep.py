@@ -66,31 +66,30 @@ def _write(folder: Path, name: str, text: str) -> Path:
     return p
 
 
-def taylor_sweep(folder: Path, out="out") -> Path:
-    """A zip sweep of three Taylor plates, β = 3, 10, 30, each with dt = t*/1000 and end = 2 t*."""
+def taylor_sweep(folder: Path) -> Path:
+    """A zip sweep of three Taylor plates, β = 3, 10, 30, each with dt = t*/1000 and end = 2 t*
+    (results in ``folder/taylor_beta``)."""
+    ms, dts, ends = zip(*((m, t_star / 1000, 2 * t_star)
+                          for m, t_star, _ in (taylor(b) for b in BETAS)))
+    return sweep_of_taylor(folder, "taylor_beta", {"structure.parameters.surface_density": ms,
+                                                   "coupling.dt": dts, "time.end": ends}, mode="zip")
+
+
+def sweep_of_taylor(folder: Path, name: str, vary: dict, mode="grid") -> Path:
+    """A sweep file over the Taylor case (TAYLOR_CASE, written beside it): ``vary`` key -> values,
+    results in ``folder/name``."""
     _write(folder, "taylor.toml", TAYLOR_CASE)
-    ms, dts, ends = [], [], []
-    for b in BETAS:
-        m, t_star, _ = taylor(b)
-        ms.append(m)
-        dts.append(t_star / 1000)
-        ends.append(2 * t_star)
-    return _write(folder, "sweep.toml", f"""
+    tables = "".join(f"""
+        [[sweep.vary]]
+        key = "{k}"
+        values = {json.dumps(v)}""" for k, v in vary.items())
+    return _write(folder, f"{name}.toml", f"""
         [sweep]
-        name = "taylor_beta"
+        name = "{name}"
         case = "taylor.toml"
-        mode = "zip"
-        [[sweep.vary]]
-        key = "structure.parameters.surface_density"
-        values = {ms!r}
-        [[sweep.vary]]
-        key = "coupling.dt"
-        values = {dts!r}
-        [[sweep.vary]]
-        key = "time.end"
-        values = {ends!r}
+        mode = "{mode}"{tables}
         [output]
-        dir = "{folder / out}"
+        dir = "{folder / name}"
         """)
 
 
@@ -126,8 +125,8 @@ def test_taylor_sweep_local_cluster(tmp_path, fmu_cache):
     res = run_sweep(load_sweep(taylor_sweep(tmp_path)), workers=2, cache=fmu_cache)
     check_taylor(res)
     assert res["cluster"]["workers"] == 2
-    assert (tmp_path / "out" / "sweep_v.png").is_file()
-    assert json.loads((tmp_path / "out" / "sweep.json").read_text())["status"] == {"completed": 3}
+    assert (tmp_path / "taylor_beta" / "sweep_v.png").is_file()
+    assert json.loads((tmp_path / "taylor_beta" / "sweep.json").read_text())["status"] == {"completed": 3}
 
 
 def test_worker_threads_set_before_numpy(cluster):
@@ -184,19 +183,9 @@ def test_taylor_sweep_external_scheduler_and_worker(tmp_path, fmu_cache):
 
 
 def test_member_with_a_bad_value_fails_alone(tmp_path, fmu_cache, cluster):
-    _write(tmp_path, "taylor.toml", TAYLOR_CASE)
     # 0.01 kg/m2 passes the case checks but is far beyond the explicit limit (rho c dt/m = 30):
     # the run refuses it, the other members go on.
-    s = _write(tmp_path, "bad.toml", f"""
-        [sweep]
-        name = "bad_member"
-        case = "taylor.toml"
-        [[sweep.vary]]
-        key = "structure.parameters.surface_density"
-        values = [100.0, 0.01, 30.0]
-        [output]
-        dir = "{tmp_path / 'bad'}"
-        """)
+    s = sweep_of_taylor(tmp_path, "bad", {"structure.parameters.surface_density": [100.0, 0.01, 30.0]})
     res = run_sweep(load_sweep(s), scheduler=cluster.scheduler_address, cache=fmu_cache)
     rows = _rows(res["csv"])
     assert [r["status"] for r in rows] == ["completed", "failed", "completed"]
@@ -214,16 +203,7 @@ def test_member_with_a_bad_value_fails_alone(tmp_path, fmu_cache, cluster):
 ])
 def test_bad_key_or_value_exits_2_before_anything_runs(tmp_path, capsys, fmu_cache, key, value,
                                                        named):
-    _write(tmp_path, "taylor.toml", TAYLOR_CASE)
-    s = _write(tmp_path, "s.toml", f"""
-        [sweep]
-        case = "taylor.toml"
-        [[sweep.vary]]
-        key = "{key}"
-        values = [{json.dumps(value)}]
-        [output]
-        dir = "{tmp_path / 'o'}"
-        """)
+    s = sweep_of_taylor(tmp_path, "o", {key: [value]})
     assert main(["sweep", str(s), "--cache", str(fmu_cache)]) == 2
     err = capsys.readouterr().err
     assert "member m000" in err and named in err and "Traceback" not in err
@@ -231,21 +211,9 @@ def test_bad_key_or_value_exits_2_before_anything_runs(tmp_path, capsys, fmu_cac
 
 
 def test_resume_after_interrupt(tmp_path, fmu_cache, cluster):
-    _write(tmp_path, "taylor.toml", TAYLOR_CASE)
     # three members of 1,500 steps on one worker, one after the other: interrupted after the first
-    s = _write(tmp_path, "long.toml", f"""
-        [sweep]
-        name = "long"
-        case = "taylor.toml"
-        [[sweep.vary]]
-        key = "fluid.parameters.P0"
-        values = [1.0e6, 2.0e6, 3.0e6]
-        [[sweep.vary]]
-        key = "time.end"
-        values = [3.0e-4]
-        [output]
-        dir = "{tmp_path / 'long'}"
-        """)
+    s = sweep_of_taylor(tmp_path, "long", {"fluid.parameters.P0": [1.0e6, 2.0e6, 3.0e6],
+                                           "time.end": [3.0e-4]})
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     p = subprocess.Popen([sys.executable, "-m", "orchestrator", "sweep", str(s), "--workers", "1",
                           "--cache", str(fmu_cache), "--no-plots"], cwd=REPO, env=env,
@@ -387,20 +355,8 @@ def test_lost_worker_member_runs_again(tmp_path, fmu_cache, cluster):
 
     from distributed import Client
 
-    _write(tmp_path, "taylor.toml", TAYLOR_CASE)
-    s = _write(tmp_path, "lost.toml", f"""
-        [sweep]
-        name = "lost"
-        case = "taylor.toml"
-        [[sweep.vary]]
-        key = "fluid.parameters.P0"
-        values = [1.0e6, 2.0e6]
-        [[sweep.vary]]
-        key = "time.end"
-        values = [1.0e-3]
-        [output]
-        dir = "{tmp_path / 'lost'}"
-        """)
+    s = sweep_of_taylor(tmp_path, "lost", {"fluid.parameters.P0": [1.0e6, 2.0e6],
+                                           "time.end": [1.0e-3]})
     out = {}
     th = threading.Thread(target=lambda: out.update(res=run_sweep(
         load_sweep(s), scheduler=cluster.scheduler_address, cache=fmu_cache, plots=False,

@@ -51,6 +51,7 @@ def main():
 [sweep]
 name = "bench"
 case = "paper_5_1_longitudinal"
+{'set = { "output.snapshots" = [] }' if args.steps is not None else ""}
 [[sweep.vary]]
 key = "fluid.parameters.P0"
 values = {[float(p) for p in P0]!r}
