@@ -238,17 +238,16 @@ def test_resume_after_interrupt(tmp_path, fmu_cache, cluster):
     assert p.returncode == 130, err
     assert "cancelled" in out and "m000" in out     # the table of what finished
     rows = {r["member"]: r for r in _rows(tmp_path / "long" / "sweep.csv")}
-    assert rows["m000"]["status"] == "completed"
-    assert "cancelled" in {r["status"] for r in rows.values()}
-    h5 = tmp_path / "long" / "m000" / "results.h5"
-    before = h5.stat().st_mtime_ns
+    done = {k for k, r in rows.items() if r["status"] == "completed"}
+    assert "m000" in done and len(done) < 3           # the others cancelled
+    assert {r["status"] for r in rows.values()} == {"completed", "cancelled"}
+    h5 = {k: (tmp_path / "long" / k / "results.h5").stat().st_mtime_ns for k in done}
     res = run_sweep(load_sweep(s), resume=True, scheduler=cluster.scheduler_address,
                     cache=fmu_cache, plots=False)
     assert res["status"] == {"completed": 3}
-    assert h5.stat().st_mtime_ns == before                      # not run again
-    recs = {m["member"]: m for m in res["members"]}
-    assert recs["m000"].get("resumed") is True
-    assert not any(recs[k].get("resumed") for k in ("m001", "m002"))
+    # the members completed before the interrupt were not run again, the others were
+    assert {k: (tmp_path / "long" / k / "results.h5").stat().st_mtime_ns for k in done} == h5
+    assert {m["member"] for m in res["members"] if m.get("resumed")} == done
     peaks = [float(_rows(res["csv"])[i]["v.peak"]) for i in range(3)]
     assert peaks == pytest.approx(peaks[0] * np.arange(1, 4), rel=1e-9)   # linear in P0
 
