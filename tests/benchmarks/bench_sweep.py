@@ -28,6 +28,18 @@ from pathlib import Path
 import numpy as np
 
 
+def sequential(members, out, cache, paths):
+    """Run the members one after the other in this process; (wall time, setup time per member)."""
+    from orchestrator.run import run_case
+    setups = []
+    t = time.perf_counter()
+    for m in members:
+        m.case.output_dir = out / m.name
+        s = run_case(m.case, cache=cache, progress=False, paths=paths, plots=False)
+        setups.append(s["timers"]["setup"])
+    return time.perf_counter() - t, setups
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--members", type=int, default=8)
@@ -38,7 +50,7 @@ def main():
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     os.environ.setdefault("UNDEX_CACHE", str(tmp / "undex_cache"))
     from orchestrator.fmu import default_cache
-    from orchestrator.run import build_case, run_case
+    from orchestrator.run import build_case
     from orchestrator.sweep import load_sweep, run_sweep
 
     P0 = np.linspace(0.9, 1.1, args.members) * 1.57e6
@@ -67,15 +79,13 @@ dir = "{tmp / 'sweep'}"
     print(f"{args.members} members of {sweep.members[0].case.n_steps} steps; FMUs built in "
           f"{time.perf_counter() - t:.1f} s")
 
-    # sequential: member after member, as repeated `undex run` (operator cache cold at the start)
+    # sequential: member after member, as repeated `undex run` (operator cache cold at the start),
+    # in a child process of its own: FMUs loaded in this process and a LocalCluster started after
+    # them end in a glibc abort at interpreter exit
+    import multiprocessing
     shutil.rmtree(bem_dir, ignore_errors=True)
-    setups = []
-    t = time.perf_counter()
-    for m in sweep.members:
-        m.case.output_dir = tmp / "seq" / m.name
-        s = run_case(m.case, cache=cache, progress=False, paths=paths, plots=False)
-        setups.append(s["timers"]["setup"])
-    t_seq = time.perf_counter() - t
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        t_seq, setups = pool.apply(sequential, (sweep.members, tmp / "seq", cache, paths))
     print(f"sequential: {t_seq:.1f} s ({t_seq / args.members:.1f} s per member); member setup "
           f"cold (assembling) {setups[0]:.2f} s, warm (reusing) {np.mean(setups[1:]):.2f} s")
 
