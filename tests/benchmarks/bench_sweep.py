@@ -9,8 +9,9 @@ member has the same mesh) twice on this machine, in one process run:
     client before the members are submitted;
 
 and prints each wall time (FMU builds excluded: both use the same built FMUs), the speed-up, the
-operator assembly time, and the setup saved by the shared operator: the members' setup phase with
-the operator assembled (cold) vs reused (warm), times the N - 1 members that did not assemble.
+operator assembly time, the members' setup phase with the operator assembled (cold, the first
+sequential member, which also pays the process's first-use costs) and reused (warm), and the setup
+saved by the shared operator: the assembly time times the N - 1 members that did not assemble.
 
     python tests/benchmarks/bench_sweep.py [--members 8] [--steps 2000] [--workers N]
 
@@ -103,9 +104,9 @@ dir = "{tmp / 'sweep'}"
           f"assembly ({op['seconds']:.1f} s in the client); speed-up {t_seq / t_par:.2f}")
     print(f"member setup on the workers (operator reused): {np.mean(warm):.2f} s mean, "
           f"{np.max(warm):.2f} s max")
-    saved = (setups[0] - np.mean(setups[1:])) * (args.members - 1)
-    print(f"setup saved by the shared operator: {setups[0] - np.mean(setups[1:]):.2f} s per member, "
-          f"{saved:.1f} s for the {args.members - 1} members that did not assemble")
+    print(f"setup saved by the shared operator: its assembly ({op['seconds']:.1f} s) not repeated by "
+          f"{args.members - 1} members: {op['seconds'] * (args.members - 1):.1f} s (the sequential "
+          f"first member's cold setup also holds the process's first-use costs)")
     shutil.rmtree(tmp, ignore_errors=True)
 
 
