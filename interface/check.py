@@ -5,6 +5,7 @@ warnings for things that are allowed but limit what a master can do). Standard l
 """
 from __future__ import annotations
 
+import os
 import re
 import zipfile
 from dataclasses import dataclass, field
@@ -38,20 +39,104 @@ class Report:
         return "\n".join(lines)
 
 
-def read_model_description(path) -> ElementTree.Element:
-    """The root element of an FMU's (or a bare XML file's) model description."""
+class FMUFileError(ValueError):
+    """The file is not a usable FMU (missing, a folder, not a zip archive, no or an oversized
+    modelDescription.xml); the message names the file."""
+
+
+#: default cap on an FMU's total uncompressed size, bytes (see :func:`max_fmu_bytes`)
+DEFAULT_MAX_FMU_BYTES = 2 << 30
+#: default cap on the size of modelDescription.xml, bytes ($UNDEX_MAX_MD_BYTES): the paper-mesh
+#: FMUs' are 7 MB for 1,986 items (3.6 kB per item), so 256 MiB is room for ~70,000 items, while
+#: parsing stays within a few GB of memory
+DEFAULT_MAX_MD_BYTES = 256 << 20
+
+
+def env_bytes(name: str, default: int) -> int:
+    """A size in bytes from the environment variable ``name`` (an integer, optionally with a K, M
+    or G suffix for KiB, MiB, GiB), ``default`` when unset; FMUFileError naming it when malformed."""
+    raw = os.environ.get(name, "").strip()
+    if not raw:
+        return default
+    scale = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30}.get(raw[-1].upper(), 1)
+    try:
+        value = int(float(raw[:-1] if scale > 1 else raw) * scale)
+    except (ValueError, OverflowError):
+        raise FMUFileError(f"${name}: expected a size in bytes (e.g. 4G), got {raw!r}") from None
+    if value <= 0:
+        raise FMUFileError(f"${name}: expected a size > 0, got {raw!r}")
+    return value
+
+
+def max_fmu_bytes() -> int:
+    """The largest total uncompressed size of an FMU archive that is read or unpacked, bytes:
+    ``$UNDEX_MAX_FMU_BYTES`` (e.g. ``8G``), default 2 GiB.
+
+    A guard against zip bombs (a few MB expanding to many GB). The paper-mesh FMUs (1,986 items)
+    unpack to 8 MB, so the default leaves a factor 250 for finer meshes and FMUs that carry large
+    resources, yet refuses an archive that would fill a disk."""
+    return env_bytes("UNDEX_MAX_FMU_BYTES", DEFAULT_MAX_FMU_BYTES)
+
+
+def _archive(path) -> zipfile.ZipFile:
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no such FMU")
-    if path.suffix.lower() == ".xml":
-        return ElementTree.parse(path).getroot()
+        raise FMUFileError(f"{path}: no such FMU")
+    if path.is_dir():
+        raise FMUFileError(f"{path}: is a folder, not an FMU file (an FMU is a zip archive)")
     try:
-        with zipfile.ZipFile(path) as z:
-            return ElementTree.fromstring(z.read("modelDescription.xml"))
-    except zipfile.BadZipFile as exc:
-        raise ValueError(f"{path}: not an FMU (not a zip archive)") from exc
-    except KeyError as exc:
-        raise ValueError(f"{path}: not an FMU (no modelDescription.xml)") from exc
+        return zipfile.ZipFile(path)
+    except zipfile.BadZipFile:
+        raise FMUFileError(f"{path}: not an FMU (not a zip archive)") from None
+    except OSError as exc:
+        raise FMUFileError(f"{path}: cannot read the FMU ({exc.strerror or exc})") from None
+
+
+def unpacked_size(path) -> int:
+    """Total uncompressed size of the FMU archive at ``path``, bytes (FMUFileError beyond
+    :func:`max_fmu_bytes`). Python's zipfile never inflates a member past its declared size (a
+    member that claims less than it holds fails its CRC check), so the declared sizes bound what
+    extraction writes."""
+    with _archive(path) as z:
+        total = sum(i.file_size for i in z.infolist())
+    limit = max_fmu_bytes()
+    if total > limit:
+        raise FMUFileError(f"{path}: unpacks to {total / 2**20:.0f} MiB, more than the limit of "
+                           f"{limit / 2**20:.0f} MiB (set $UNDEX_MAX_FMU_BYTES to allow more)")
+    return total
+
+
+def model_description_bytes(path) -> bytes:
+    """The modelDescription.xml of the FMU at ``path`` (FMUFileError naming the file if there is
+    none, the archive is corrupt, or the archive is larger unpacked than :func:`max_fmu_bytes`)."""
+    unpacked_size(path)
+    limit = env_bytes("UNDEX_MAX_MD_BYTES", DEFAULT_MAX_MD_BYTES)
+    try:
+        with _archive(path) as z:
+            size = z.getinfo("modelDescription.xml").file_size
+            if size > limit:
+                raise FMUFileError(f"{path}: modelDescription.xml is {size / 2**20:.0f} MiB, more "
+                                   f"than the limit of {limit / 2**20:.0f} MiB (set "
+                                   "$UNDEX_MAX_MD_BYTES to allow more)")
+            return z.read("modelDescription.xml")
+    except KeyError:
+        raise FMUFileError(f"{path}: not an FMU (no modelDescription.xml)") from None
+    except (zipfile.BadZipFile, EOFError, OSError, NotImplementedError, RuntimeError,
+            ValueError) as exc:
+        # a corrupt member (bad CRC, truncated data), an unsupported compression or an encrypted entry
+        raise FMUFileError(f"{path}: modelDescription.xml cannot be read ({exc})") from None
+
+
+def read_model_description(path) -> ElementTree.Element:
+    """The root element of an FMU's (or a bare XML file's) model description (FMUFileError naming
+    the file if it cannot be read or is not well-formed XML)."""
+    path = Path(path)
+    try:
+        if path.suffix.lower() == ".xml" and path.is_file():
+            return ElementTree.parse(path).getroot()
+        return ElementTree.fromstring(model_description_bytes(path))
+    except ElementTree.ParseError as exc:
+        raise FMUFileError(f"{path}: modelDescription.xml is not well-formed XML ({exc})") from None
 
 
 def _variables(root) -> dict[str, dict]:

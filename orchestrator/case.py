@@ -31,6 +31,13 @@ from pathlib import Path
 
 OURS = {"structure": ("rigid_body", "sph_shell"), "fluid": ("plane_wave", "daa_fluid")}
 GENERATORS = ("plate", "sphere", "capped_cylinder", "cylinder")
+#: keys of a unit's build-time ``config`` table, per unit of ours
+CONFIG_KEYS = {"sph_shell": ("supports", "describe_variables"),
+               "daa_fluid": ("pressure_table", "describe_variables"),
+               "rigid_body": ("describe_variables",), "plane_wave": ("describe_variables",)}
+#: most communication steps a case may ask for: 1e9 steps of even 10 us each (two FMI calls and a
+#: mapping on a tiny mesh) are 3 hours; beyond it a case is a typo (a dt off by orders of magnitude)
+MAX_STEPS = 10**9
 
 
 class CaseError(ValueError):
@@ -118,12 +125,42 @@ def resolve(name_or_path: str) -> Path:
 def load_case(name_or_path, *, output_dir=None) -> Case:
     """Read and validate a case (file path or shipped case name)."""
     path = resolve(str(name_or_path))
-    text = path.read_text()
+    if path.is_dir():
+        raise CaseError(f"{path}: is a folder, not a case file")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise CaseError(f"{path}: cannot read the case file ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise CaseError(f"{path}: line {line}: not UTF-8 text (byte {raw[exc.start:exc.start + 1]!r}); "
+                        "case files are TOML, which is UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise CaseError(f"{path}: not valid TOML: nested too deeply") from None
     return parse_case(data, path, text, output_dir=output_dir)
+
+
+def check_folder(folder, what: str) -> Path:
+    """``folder`` as a Path, if it is or can be created as a folder (CaseError naming ``what``, e.g.
+    "--out", if it or one of its parents is a file)."""
+    folder = Path(folder)
+    for p in (folder, *folder.parents):
+        try:
+            if not p.exists():
+                continue
+        except OSError as exc:
+            raise CaseError(f"{what}: {folder}: cannot be used as a folder ({exc.strerror or exc})") from None
+        if not p.is_dir():
+            where = "is a file" if p == folder else f"lies under {p}, which is a file"
+            raise CaseError(f"{what}: {folder} {where}, not a folder")
+        break
+    return folder
 
 
 class _Reader:
@@ -182,11 +219,29 @@ def _positive(v):
         f"expected a finite number > 0, got {v!r}"
 
 
+def _finite(v):
+    return None if math.isfinite(v) else f"expected a finite number, got {v!r}"
+
+
+def _number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
 def _vec3(v):
-    if (not isinstance(v, list) or len(v) != 3
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+    if not isinstance(v, list) or len(v) != 3 or not all(_number(x) for x in v):
         return f"expected a list of 3 numbers, got {v!r}"
+    if not all(math.isfinite(x) for x in v):
+        return f"expected a list of 3 finite numbers, got {v!r}"
     return None
+
+
+def _jsonable(v) -> bool:
+    """Whether a TOML value has a JSON form (TOML dates and times have none)."""
+    if isinstance(v, dict):
+        return all(_jsonable(x) for x in v.values())
+    if isinstance(v, list):
+        return all(_jsonable(x) for x in v)
+    return isinstance(v, (str, int, float, bool)) and not (isinstance(v, float) and not math.isfinite(v))
 
 
 def _parse_params(path, where, table):
@@ -195,10 +250,14 @@ def _parse_params(path, where, table):
     for k, v in table.items():
         r.used.add(k)
         if isinstance(v, list):
-            if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            if not v or not all(_number(x) for x in v):
                 raise r.err(k, f"expected a number, string or list of numbers, got {v!r}")
+            if not all(math.isfinite(x) for x in v):
+                raise r.err(k, f"expected finite numbers, got {v!r}")
         elif not isinstance(v, (int, float, str, bool)):
             raise r.err(k, f"expected a number, string or list of numbers, got {type(v).__name__}")
+        elif isinstance(v, float) and not math.isfinite(v):
+            raise r.err(k, f"expected a finite number, got {v!r}")
         if k in POSITIVE and isinstance(v, (int, float)) and not isinstance(v, bool):
             strict = POSITIVE[k]
             if not math.isfinite(v) or v < 0 or (strict and v == 0):
@@ -233,8 +292,8 @@ def _parse_mesh(path, where, spec, base):
                 raise r.err(k, msg)
         elif isinstance(v, bool) or not isinstance(v, (int, float, str)):
             raise r.err(k, f"expected a number, string or 3-vector, got {v!r}")
-        elif isinstance(v, (int, float)) and k not in ("center",) and v <= 0:
-            raise r.err(k, f"expected a number > 0, got {v!r}")
+        elif isinstance(v, (int, float)) and k not in ("center",) and not (v > 0 and math.isfinite(v)):
+            raise r.err(k, f"expected a finite number > 0, got {v!r}")
         out[k] = v
     return out
 
@@ -264,8 +323,38 @@ def _parse_unit(path, role, table, base):
             mesh = _parse_mesh(path, f"{role}.mesh", raw, base)
     params = _parse_params(path, f"{role}.parameters", r.get("parameters", dict, {}))
     config = r.get("config", dict, {})
+    if config:
+        cr = _Reader(path, f"{role}.config", config)
+        if unit is None:
+            raise cr.err(sorted(config)[0], "a build-time configuration of our units; an external "
+                                            "FMU ('fmu = ...') takes parameters only")
+        cr.used.update(k for k in config if k in CONFIG_KEYS[unit])
+        cr.finish()
+        bad = next((k for k, v in config.items() if not _jsonable(v)), None)
+        if bad is not None:
+            raise cr.err(bad, f"expected numbers, strings, true/false, lists and tables only "
+                              f"(no dates, no nan/inf), got {config[bad]!r}")
     r.finish()
     return UnitSpec(role, unit, fmu_path, mesh, params, config)
+
+
+def _field_shape(role: str, name: str) -> str | None:
+    """The contract shape of field ``name`` of ``role`` ("vector", "item", "scalar"), None if the
+    contract has no such field (the run names the fields the FMU has)."""
+    from interface import contract
+    try:
+        return contract.ROLES[role].field(name).shape
+    except KeyError:
+        return None
+
+
+def _component_problem(v, field, shape):
+    if shape in ("item", "scalar"):
+        return None if v == "value" else (f"field {field!r} is a scalar per item: expected "
+                                           f"'value', got {v!r}")
+    if v in ("x", "y", "z", "normal", "magnitude", "value"):
+        return None
+    return f"expected x, y, z, normal, magnitude or value, got {v!r}"
 
 
 def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Case:
@@ -298,8 +387,10 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     from .implicit import ImplicitOptions
     try:
         ImplicitOptions.from_case(implicit, f"{path}: [coupling.implicit]")
-    except TypeError as exc:
-        raise c.err("implicit", str(exc)) from None
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, CaseError):
+            raise
+        raise c.err("implicit", f"{exc}") from None
     check_stability = c.get("check_stability", bool, True)
     from .fmu import CHANNELS
     packed = c.get("packed", bool, True)     # the 1.2 spelling: packed = false is channels = "real"
@@ -308,12 +399,22 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
                      f"expected one of {', '.join(map(repr, CHANNELS))}, got {v!r}")
     c.finish()
     tm = _Reader(path, "time", top.get("time", dict))
-    start = tm.get("start", (int, float), 0.0)
-    end = tm.get("end", (int, float))
-    if not math.isfinite(end) or end <= start:
+    start = tm.get("start", (int, float), 0.0, check=_finite)
+    end = tm.get("end", (int, float), check=_finite)
+    if end <= start:
         raise tm.err("end", f"expected an end time > start ({start}), got {end!r}")
+    if not math.isfinite(end - start):
+        raise tm.err("end", f"the run end - start = {end - start!r} s is not a finite duration")
     if dt > end - start:
         raise c.err("dt", f"communication step {dt} is longer than the run ({end - start})")
+    steps = (end - start) / dt
+    if steps > MAX_STEPS:
+        raise CaseError(f"{path}: [coupling] dt = {dt!r} with [time] start = {start!r}, end = {end!r} "
+                        f"asks for {steps:.3g} communication steps, more than the limit of "
+                        f"{MAX_STEPS:.0e}; check dt and the times")
+    if dt < 2.0 ** -40 * max(abs(start), abs(end)):     # t + dt would round to (nearly) t
+        raise c.err("dt", f"communication step {dt!r} is below the float64 resolution of the run's "
+                          f"times (start {start!r}, end {end!r}): steps would not advance the time")
     tm.finish()
     probes = []
     raw_probes = top.get("probes", list, [])
@@ -325,9 +426,10 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
                        f"expected 'structure' or 'fluid', got {v!r}")
         pfield = pr.get("field", str, "u" if punit == "structure" else "p")
         point = pr.get("point", list, check=_vec3)
-        comp = pr.get("component", str, "value" if pfield.startswith("p") else "magnitude",
-                      check=lambda v: None if v in ("x", "y", "z", "normal", "magnitude", "value")
-                      else f"expected x, y, z, normal, magnitude or value, got {v!r}")
+        shape = _field_shape(punit, pfield)
+        scalar = shape in ("item", "scalar")
+        comp = pr.get("component", str, "value" if scalar or pfield.startswith("p") else "magnitude",
+                      check=lambda v: _component_problem(v, pfield, shape))
         overlay = pr.get("overlay", str, "")
         pr.finish()
         if any(q.name == pname for q in probes):
@@ -340,11 +442,12 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
                             f"(probes: {', '.join(sorted(names))})")
     out = _Reader(path, "output", top.get("output", dict, {}))
     odir = out.get("dir", str, f"results/{name}")
+    check_folder(output_dir, "--out") if output_dir else check_folder(odir, f"{path}: [output] dir")
     every = out.get("every", int, 1, check=lambda v: None if v >= 1 else f"expected >= 1, got {v}")
     plots = out.get("plots", bool, True)
     fields = out.get("fields", bool, True)
     snaps = out.get("snapshots", list, [])
-    if not all(isinstance(s, (int, float)) and start <= s <= end for s in snaps):
+    if not all(_number(s) and start <= s <= end for s in snaps):
         raise out.err("snapshots", f"expected a list of times within [{start}, {end}], got {snaps!r}")
     out.finish()
     top.finish()

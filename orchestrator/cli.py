@@ -35,8 +35,10 @@ def _parser():
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    from interface.check import FMUFileError
+
     from .case import CaseError
-    from .fmu import UnitError
+    from .fmu import UnitError, UnitInputError
     from .implicit import CouplingError
     from .run import ContractError, StabilityError
 
@@ -68,8 +70,9 @@ def main(argv=None) -> int:
         for p in summary.get("plots", []):
             print(f"  plot: {p}")
         return 0
-    except (CaseError, ContractError, StabilityError, CouplingError,
+    except (CaseError, ContractError, StabilityError, CouplingError, FMUFileError, UnitInputError,
             FileNotFoundError) as exc:
+        # bad input: the message names the file, key, FMU or variable
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except UnitError as exc:

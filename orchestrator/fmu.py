@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import itertools
 import os
 import shutil
 import tempfile
 import time
+import weakref
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +30,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.fmi1 import calloc, free
 
 from interface import contract
+from interface.check import FMUFileError, env_bytes, model_description_bytes, unpacked_size
 
 
 #: the kinds of exchange channel, fastest first (see :class:`Unit`)
@@ -36,6 +39,12 @@ CHANNELS = ("memory", "packed", "real")
 
 class UnitError(RuntimeError):
     """A unit (FMU) failed or misbehaved; the message names the FMU and what happened."""
+
+
+class UnitInputError(UnitError):
+    """Bad input (exit code 2): the FMU file cannot be used (not an FMU, malformed model description,
+    too large), or the unit refused its parameters at instantiation or initialization (the message
+    carries the unit's own reason when it gave one)."""
 
 
 _LABEL = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
@@ -68,15 +77,17 @@ class ModelInfo:
 
 
 def read_model_info(path) -> ModelInfo:
-    """Parse ``path``'s modelDescription.xml (UnitError naming the file if it is not a CS FMU)."""
+    """Parse ``path``'s modelDescription.xml (UnitInputError naming the file if it is not a
+    readable co-simulation FMU)."""
     try:
-        with zipfile.ZipFile(path) as z:
-            root = etree.fromstring(z.read("modelDescription.xml"))
-    except (OSError, KeyError, zipfile.BadZipFile, etree.XMLSyntaxError) as exc:
-        raise UnitError(f"{path}: not a readable FMU ({exc})") from None
+        root = etree.fromstring(model_description_bytes(path))
+    except FMUFileError as exc:
+        raise UnitInputError(str(exc)) from None
+    except etree.XMLSyntaxError as exc:
+        raise UnitInputError(f"{path}: modelDescription.xml is not well-formed XML ({exc})") from None
     cs = root.find("CoSimulation")
     if cs is None:
-        raise UnitError(f"{path}: not a co-simulation FMU (no <CoSimulation> element)")
+        raise UnitInputError(f"{path}: not a co-simulation FMU (no <CoSimulation> element)")
     variables = {}
     for sv in root.iter("ScalarVariable"):
         a = sv.attrib
@@ -87,15 +98,18 @@ def read_model_info(path) -> ModelInfo:
             variables[a["name"]] = Variable(a["name"], int(a["valueReference"]), a.get("causality", "local"),
                                             a.get("variability", "continuous"), typ.tag, typ.get("start"))
         except (KeyError, ValueError):
-            raise UnitError(f"{path}: a ScalarVariable without a valid name or valueReference "
-                            f"({dict(a)})") from None
+            raise UnitInputError(f"{path}: a ScalarVariable without a valid name or integer "
+                                 f"valueReference ({dict(a)})") from None
     return ModelInfo(root.get("modelName", ""), root.get("guid", ""), cs.get("modelIdentifier", ""),
                      cs.get("canGetAndSetFMUstate", "false") == "true", variables)
 
 
-#: unpacked FMUs always kept; older ones are removed once unused for PRUNE_AFTER seconds
+#: unpacked FMUs always kept (unless over the byte cap); older ones are removed once unused for
+#: PRUNE_AFTER seconds
 KEEP_UNPACKED = 8
 PRUNE_AFTER = 2 * 86400.0
+#: default cap on the unpack cache's total size, bytes ($UNDEX_MAX_UNPACKED_BYTES)
+DEFAULT_MAX_UNPACKED_BYTES = 8 << 30
 
 
 def default_cache() -> Path:
@@ -112,13 +126,69 @@ def file_digest(path):
     return h
 
 
+def _tree_bytes(folder: Path) -> int:
+    total = 0
+    for dirpath, _dirs, files in os.walk(folder):
+        for name in files:
+            try:
+                total += os.lstat(os.path.join(dirpath, name)).st_size
+            except OSError:
+                pass
+    return total
+
+
+def prune_unpacked(root: Path, keep: Path | None = None) -> None:
+    """Bound the unpack cache ``root``: newest first, a folder is removed when it is beyond the
+    KEEP_UNPACKED newest and unused for PRUNE_AFTER seconds, or when it would take the total past
+    ``$UNDEX_MAX_UNPACKED_BYTES`` (default 8 GiB). ``keep`` (the folder just used) always stays, so
+    the total is at most the cap or the size of ``keep``. A folder removed while another run still
+    uses it costs that run only what it has not loaded yet (numba's cache files are rewritten)."""
+    try:
+        limit = env_bytes("UNDEX_MAX_UNPACKED_BYTES", DEFAULT_MAX_UNPACKED_BYTES)
+    except FMUFileError as exc:
+        raise UnitInputError(str(exc)) from None
+    entries = []
+    for d in root.iterdir():
+        try:
+            if d.is_dir() and not d.name.startswith("."):
+                entries.append((d.stat().st_mtime, d))
+        except OSError:
+            pass
+    entries.sort(key=lambda e: (e[1] != keep, -e[0]))
+    now, total = time.time(), 0
+    for i, (mtime, d) in enumerate(entries):
+        size = _tree_bytes(d)
+        stale = i >= KEEP_UNPACKED and now - mtime > PRUNE_AFTER
+        if d != keep and (stale or total + size > limit):
+            shutil.rmtree(d, ignore_errors=True)
+        else:
+            total += size
+
+
+def _extract(path, folder: Path) -> None:
+    """Unpack the FMU at ``path`` into ``folder`` after checking its unpacked size."""
+    try:
+        unpacked_size(path)
+        extract(str(path), unzipdir=str(folder))
+    except FMUFileError as exc:
+        raise UnitInputError(str(exc)) from None
+    except (zipfile.BadZipFile, EOFError, NotImplementedError, RuntimeError, ValueError) as exc:
+        raise UnitInputError(f"{path}: the FMU archive cannot be unpacked ({exc})") from None
+    except OSError:
+        raise
+    except Exception as exc:       # fmpy refuses member names with a drive letter or backslash
+        raise UnitInputError(f"{path}: the FMU archive cannot be unpacked ({exc})") from None
+
+
 def unpacked(path) -> tuple[Path, bool]:
     """(folder holding the FMU at ``path`` unpacked, whether it is shared).
 
     The folder is keyed by the file's SHA-256 and reused by later runs, so an FMU is unpacked once
     and caches written beside its code (e.g. numba's compiled kernels) survive between runs. The
-    extraction is atomic (unpacked aside, then renamed). Falls back to a private temporary folder
-    (not shared, removed on close) when the cache is not writable."""
+    extraction is atomic (unpacked aside, then renamed); an archive larger unpacked than
+    ``$UNDEX_MAX_FMU_BYTES`` is refused before anything is written (UnitInputError), and the cache
+    is kept within ``$UNDEX_MAX_UNPACKED_BYTES`` (:func:`prune_unpacked`). Falls back to a private
+    temporary folder (not shared, removed on close) when the cache is not writable."""
     root = default_cache() / "unpacked"
     dest = root / file_digest(path).hexdigest()[:24]
     try:
@@ -127,22 +197,39 @@ def unpacked(path) -> tuple[Path, bool]:
             return dest, True
         root.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".unpacking-", dir=root))
-        extract(str(path), unzipdir=str(tmp))
+        try:
+            _extract(path, tmp)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         try:
             os.rename(tmp, dest)
         except OSError:                  # another process unpacked it first
             shutil.rmtree(tmp, ignore_errors=True)
-        kept = sorted((d for d in root.iterdir() if d.is_dir() and not d.name.startswith(".")),
-                      key=lambda d: d.stat().st_mtime, reverse=True)
-        now = time.time()
-        for old in kept[KEEP_UNPACKED:]:
-            if now - old.stat().st_mtime > PRUNE_AFTER:
-                shutil.rmtree(old, ignore_errors=True)
+        prune_unpacked(root, keep=dest)
         return dest, True
     except OSError:
         tmp = Path(tempfile.mkdtemp(prefix="undex_fmu_"))
-        extract(str(path), unzipdir=str(tmp))
+        try:
+            _extract(path, tmp)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         return tmp, False
+
+
+_UNITS_BY_ENV: "weakref.WeakValueDictionary[int, Unit]" = weakref.WeakValueDictionary()
+_ENV_IDS = itertools.count(1)
+
+
+def _dispatch_log(env, instance, status, category, message):
+    unit = _UNITS_BY_ENV.get(env or 0)
+    if unit is not None:
+        unit._log(status, message)
+
+
+#: the FMI logger of every unit (kept alive here: FMUs may call it until they are freed)
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 
 
 class Unit:
@@ -169,8 +256,15 @@ class Unit:
         self._fmu = None
         count = self.vars.get(self.role.count)
         if count is None or count.start is None:
-            raise UnitError(f"{self.label}: no constant '{self.role.count}' variable")
-        self.n = int(count.start)
+            raise UnitInputError(f"{self.label}: no constant '{self.role.count}' variable")
+        try:
+            self.n = int(count.start)
+        except ValueError:
+            raise UnitInputError(f"{self.label}: '{self.role.count}' has start value "
+                                 f"{count.start!r}, expected an integer") from None
+        if not 1 <= self.n <= len(self.vars):
+            raise UnitInputError(f"{self.label}: '{self.role.count}' = {self.n}, expected 1 to the "
+                                 f"number of variables ({len(self.vars)})")
         self.fields: dict[str, np.ndarray] = {}
         self._vr: dict[str, ctypes.Array] = {}
         for f in self.role.fields:
@@ -203,13 +297,25 @@ class Unit:
 
     # --- life cycle ------------------------------------------------------------------------------------
     def instantiate(self, parameters: dict | None = None, start_time: float = 0.0) -> None:
-        """Instantiate, set up the experiment, enter initialization mode and set parameters."""
+        """Instantiate, set up the experiment, enter initialization mode and set parameters.
+
+        A failure here is bad input (UnitInputError): the FMU cannot be loaded on this machine, or
+        the unit refused a parameter (with its own message when it logged one)."""
         self._unzip = unpacked(self.path)
-        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self._unzip[0]),
-                              modelIdentifier=self.md.modelIdentifier,
-                              instanceName=self.name)
+        try:
+            self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self._unzip[0]),
+                                  modelIdentifier=self.md.modelIdentifier,
+                                  instanceName=self.name)
+        except Exception as exc:       # fmpy: no binary for this platform, or it does not load
+            raise UnitInputError(f"{self.label}: cannot load the FMU's binary ({exc})") from None
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        # one logger for all units, which tells them apart by the component environment: fmpy's
+        # proxy (which formats the variadic arguments) keeps a single target for the whole process,
+        # so a logger per unit would receive the messages of every unit instantiated before it
+        self._env = next(_ENV_IDS)
+        _UNITS_BY_ENV[self._env] = self
+        cb.componentEnvironment = ctypes.c_void_p(self._env)
+        cb.logger = _LOGGER
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:
@@ -218,6 +324,7 @@ class Unit:
         except Exception:  # pragma: no cover - older fmpy
             pass
         self._callbacks = cb
+        self._setup = True          # failures are bad input until initialize() returns
         # loggingOn=False: per-call debug logging doubles the cost of an exchange; pythonfmu FMUs
         # still report errors through the logger (verified), which is all the master needs
         self._call("instantiate", lambda: self._fmu.instantiate(callbacks=cb, loggingOn=False))
@@ -233,18 +340,20 @@ class Unit:
     def initialize(self) -> None:
         """Leave initialization mode (inputs set so far are the initial inputs)."""
         self._call("exitInitializationMode", self._fmu.exitInitializationMode)
+        self._setup = False
 
     def set_parameter(self, name: str, value) -> None:
         v = self.vars[name]
         vr = [v.valueReference]
         if v.type == "Real":
-            self._fmu.setReal(vr, [float(value)])
+            fn = lambda: self._fmu.setReal(vr, [float(value)])          # noqa: E731
         elif v.type in ("Integer", "Enumeration"):
-            self._fmu.setInteger(vr, [int(value)])
+            fn = lambda: self._fmu.setInteger(vr, [int(value)])         # noqa: E731
         elif v.type == "Boolean":
-            self._fmu.setBoolean(vr, [bool(value)])
+            fn = lambda: self._fmu.setBoolean(vr, [bool(value)])        # noqa: E731
         else:
-            self._fmu.setString(vr, [str(value)])
+            fn = lambda: self._fmu.setString(vr, [str(value)])          # noqa: E731
+        self._call(f"setting parameter {name} = {value!r}", fn)
 
     def close(self) -> None:
         if self._fmu is not None and getattr(self, "_fatal", False):
@@ -369,9 +478,9 @@ class Unit:
         self._fmu.freeFMUstate(state)
 
     # --- errors --------------------------------------------------------------------------------------
-    def _log(self, env, instance, status, category, message):
+    def _log(self, status, message):
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-        self.messages.append(f"[{_LABEL[status] if status < 6 else status}] {text}")
+        self.messages.append(f"[{_LABEL[status] if 0 <= status < 6 else status}] {text}")
 
     def _call(self, what, fn):
         n0 = len(self.messages)
@@ -392,4 +501,5 @@ class Unit:
                 # the Python exception on the last line
                 detail = ": " + lines[0] + (f" ({lines[-1].strip()})" if len(lines) > 1
                                             and not lines[0].startswith("[ERROR] undex_") else "")
-            raise UnitError(f"{self.label}: {what} failed{detail}") from exc
+            cls = UnitInputError if getattr(self, "_setup", False) else UnitError
+            raise cls(f"{self.label}: {what} failed{detail}") from exc

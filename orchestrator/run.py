@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import sys
 import time
@@ -15,7 +16,7 @@ import interface.check as check_module
 import interface.contract as contract_module
 from interface.check import check_fmu
 
-from .case import Case, CaseError
+from .case import Case, CaseError, check_folder
 from .fmu import Unit, UnitError, default_cache, file_digest
 from .master import Master
 from .results import ResultsWriter
@@ -57,7 +58,7 @@ def build_case(case: Case, cache=None, *, force=False) -> dict[str, Path]:
     """FMU path per role, building ours into ``cache`` (reused when unchanged)."""
     from fmus.build import build_fmu
 
-    cache = Path(cache) if cache else default_cache()
+    cache = check_folder(cache, "--cache") if cache else check_folder(default_cache(), "$UNDEX_CACHE")
     paths, meshes = {}, {}
     for spec in (case.structure, case.fluid):
         if spec.fmu is not None:
@@ -118,21 +119,42 @@ def check_units(paths: dict[str, Path], cache=None) -> None:
 
 
 def fmi_parameters(unit: Unit, params: dict, where: str) -> dict:
-    """Case parameters -> FMI names (lists expand to name[1..k]); unknown names are errors."""
+    """Case parameters -> FMI names (lists expand to name[1..k]); unknown names are errors.
+
+    A vector parameter (the FMU declares ``name[1..k]``) must be given whole, as a list of k
+    numbers: a shorter list would leave the last components at their start values. An Integer
+    parameter takes an integral number within 32 bits (FMI's fmi2Integer)."""
     out = {}
     avail = sorted(n for n, v in unit.vars.items() if v.causality == "parameter")
+    sizes: dict[str, int] = {}
+    for n in avail:
+        m = _VECTOR_ITEM.match(n)
+        if m:
+            sizes[m.group(1)] = max(sizes.get(m.group(1), 0), int(m.group(2)))
+    shown = ", ".join(sorted({a.split("[")[0] for a in avail})) or "none"
     for k, v in params.items():
+        if k in sizes and k not in unit.vars:
+            if not isinstance(v, list) or len(v) != sizes[k]:
+                got = f"a list of {len(v)}" if isinstance(v, list) else repr(v)
+                raise CaseError(f"{where}: {k}: {unit.label} declares the vector parameter "
+                                f"{k}[1..{sizes[k]}]: expected a list of {sizes[k]} numbers, got {got}")
         items = [(f"{k}[{i}]", x) for i, x in enumerate(v, 1)] if isinstance(v, list) else [(k, v)]
         for name, x in items:
             var = unit.vars.get(name)
             if var is None or var.causality != "parameter":
-                shown = ", ".join(sorted({a.split("[")[0] for a in avail})) or "none"
                 raise CaseError(f"{where}: {k}: {unit.label} has no parameter {name!r} "
                                 f"(its parameters: {shown})")
             if isinstance(x, str) != (var.type == "String"):
                 raise CaseError(f"{where}: {k}: expected a {var.type} value for {name!r}, got {x!r}")
+            if var.type in ("Integer", "Enumeration") and not isinstance(x, bool) and (
+                    x != int(x) or not -2**31 <= x < 2**31):
+                raise CaseError(f"{where}: {k}: expected an integer (32 bits) for the {var.type} "
+                                f"parameter {name!r}, got {x!r}")
             out[name] = x
     return out
+
+
+_VECTOR_ITEM = re.compile(r"^(\w+)\[(\d+)\]$")
 
 
 # --- running ----------------------------------------------------------------------------------------
@@ -156,8 +178,10 @@ def _probes(case: Case, master: Master) -> list[Probe]:
                             f"{p.field!r} (it has: {', '.join(sorted(unit.fields))})")
         x = master.xs if p.unit == "structure" else master.xf
         n = master.ns if p.unit == "structure" else master.nf
-        i = int(np.argmin(np.sum((x - np.asarray(p.point)) ** 2, axis=1)))
         vec = unit.fields[p.field].ndim == 2
+        per_item = unit.role.field(p.field).per_item > 0
+        # a field with one value per item: the item nearest the point; a global scalar: its value
+        i = int(np.argmin(np.sum((x - np.asarray(p.point)) ** 2, axis=1))) if per_item else 0
         d = None
         if vec and p.component in "xyz":
             d = np.eye(3)["xyz".index(p.component)]
@@ -205,7 +229,11 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None) -
     master = Master(s, f, loads=case.loads, support=case.support,
                     normal_cos_min=case.normal_cos_min, order=case.order, implicit=implicit)
     out = Path(case.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CaseError(f"{case.path}: output folder {out}: cannot be created "
+                        f"({exc.strerror or exc})") from None
     h5 = out / "results.h5"
     writer = None
     status, message = "completed", ""
