@@ -42,7 +42,8 @@ from .geometry.mesh import SurfaceMesh
 class Param:
     """An FMI parameter of a unit (causality parameter, variability fixed).
 
-    ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer" or "String".
+    ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer" or "String". A Real
+    ``flag`` takes only 0 or 1 (checked at initialization, like the finiteness of every Real).
     """
 
     name: str
@@ -50,6 +51,7 @@ class Param:
     unit: str
     description: str
     kind: str = "Real"
+    flag: bool = False
 
 
 def vector_params(name: str, default, unit: str, what: str) -> tuple[Param, ...]:
@@ -371,9 +373,21 @@ class UnitSlave(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = start_time
 
+    def _check_parameters(self):
+        """Every Real parameter finite, every flag 0 or 1 (ValueError naming the first that is not)."""
+        for prm in self.parameters:
+            if prm.kind != "Real":
+                continue
+            v = float(self.store[self.param_index[prm.name]])
+            if not np.isfinite(v):
+                raise ValueError(f"{prm.name}: expected a finite number, got {v!r}")
+            if prm.flag and v not in (0.0, 1.0):
+                raise ValueError(f"{prm.name}: expected 0 or 1 (a flag: {prm.description}), got {v!r}")
+
     def exit_initialization_mode(self):
         try:
             self._check_inputs()
+            self._check_parameters()
             self.solver = self.make_solver()
             self.publish()
         except Exception as exc:  # reported through the FMI logger, status error

@@ -145,8 +145,10 @@ def _variables(root) -> dict[str, dict]:
     for sv in (mv if mv is not None else []):
         typ = next((c for c in sv if c.tag in ("Real", "Integer", "Boolean", "String",
                                                "Enumeration")), None)
+        vr = sv.get("valueReference", "")
         out[sv.get("name")] = {
-            "vr": int(sv.get("valueReference", "-1")),
+            "vr": int(vr) if vr.isdigit() and int(vr) < 2**32 else None,   # fmi2ValueReference: unsigned 32 bits
+            "vr_text": vr,
             "causality": sv.get("causality", "local"),
             "variability": sv.get("variability", "continuous"),
             "type": None if typ is None else typ.tag,
@@ -273,6 +275,14 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
             rep.warnings.append("canGetAndSetFMUstate is false: implicit coupling (rollback) "
                                 "is not possible with this FMU")
     var = _variables(root)
+    for name, v in var.items():
+        if name is None:
+            rep.errors.append("a ScalarVariable without a name")
+        if v["vr"] is None:
+            rep.errors.append(f"'{name}' has valueReference {v['vr_text']!r}, expected an unsigned "
+                              "32-bit integer")
+    if rep.errors:
+        return rep
     cnt = var.get(spec.count)
     if cnt is None:
         rep.errors.append(f"missing variable '{spec.count}' (Integer, causality output, "
@@ -282,10 +292,14 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
         rep.errors.append(f"'{spec.count}' must be a constant Integer with a start value "
                           f"(found type {cnt['type']}, variability '{cnt['variability']}')")
         return rep
-    n = int(cnt["start"])
+    try:
+        n = int(cnt["start"])
+    except ValueError:
+        rep.errors.append(f"'{spec.count}' has start value {cnt['start']!r}, expected an integer")
+        return rep
     rep.n_items = n
-    if n < 1:
-        rep.errors.append(f"'{spec.count}' is {n}, expected >= 1")
+    if not 1 <= n <= len(var):
+        rep.errors.append(f"'{spec.count}' is {n}, expected 1 to the number of variables ({len(var)})")
         return rep
     for f in spec.fields:
         first = variable_names(f, n)[0]

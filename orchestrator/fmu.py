@@ -271,6 +271,10 @@ class Unit:
             names = contract.variable_names(f, self.n)
             if names[0] not in self.vars:
                 continue
+            missing = next((nm for nm in names if nm not in self.vars), None)
+            if missing is not None:     # the checker names every violation; this is the first
+                raise UnitInputError(f"{self.label}: field '{f.name}' has no variable '{missing}' "
+                                     f"(check the FMU with: undex check {self.path} --role {role})")
             vrs = [self.vars[nm].valueReference for nm in names]
             self._vr[f.name] = (ctypes.c_uint * len(vrs))(*vrs)
             buf = np.zeros(len(vrs))

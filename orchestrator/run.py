@@ -419,6 +419,8 @@ def install_stop_handlers():
     The signal must not interrupt Python code running inside an FMU call (it would surface as an FMU
     error); the run loop raises KeyboardInterrupt at a safe point instead.
     """
+    _STOP["requested"] = False      # a new run (main() may be called again in one process)
+
     def handler(signum, frame):
         if _STOP["requested"]:       # a second Ctrl-C stops at once
             raise KeyboardInterrupt

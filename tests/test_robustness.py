@@ -180,3 +180,39 @@ def test_bad_mesh_file_is_named(tmp_path, fmu_cache, defect):
     assert out.returncode == 2, out.stdout + out.stderr
     assert "hull.vtk" in out.stderr and "Traceback" not in out.stderr
     print(out.stderr)
+
+
+_PLAIN_FMPY = """
+import sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+path = sys.argv[1]
+md = read_model_description(path)
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fluid")
+fmu.instantiate()
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.exitInitializationMode()
+for k in range(3):
+    fmu.doStep(currentCommunicationPoint=k * 1e-6, communicationStepSize=1e-6)
+fmu.terminate()
+fmu.freeInstance()
+print("done")
+"""
+
+
+def test_daa_fluid_plain_fmpy_exits_cleanly(tmp_path, fmu_cache):
+    """The daa_fluid FMU driven by plain fmpy (default callbacks: instantiate, 3 doStep, terminate,
+    freeInstance) exits 0 in fresh processes: issue 12 saw 'corrupted double-linked list' aborts at
+    exit in 2 of ~17 such runs (not reproduced since: 0 of 30 on this sphere mesh)."""
+    from fmus.build import build_fmu
+    from fmus.geometry.generators import sphere
+
+    fmu = build_fmu("daa_fluid", sphere(1.0, 96), fmu_cache)
+    script = tmp_path / "plain.py"
+    script.write_text(_PLAIN_FMPY)
+    for _ in range(3):
+        out = subprocess.run([sys.executable, str(script), str(fmu)], capture_output=True, text=True,
+                             timeout=300, env={**os.environ, "UNDEX_CACHE": str(tmp_path / "c")})
+        assert out.returncode == 0 and out.stdout.strip() == "done", out.stderr[-2000:]

@@ -41,16 +41,16 @@ class DAAFluidSlave(_base.UnitSlave):
         *_base.PLANE_WAVE_PARAMS,
         Param("W", 1.0, "kg", "charge mass (history = charge)"),
         *_vec("charge", (-1.0, 0.0, 0.0), "m", "charge (source) point"),
-        Param("afterflow", 1.0, "1", "1 = afterflow velocity term for spherical waves"),
-        Param("free_surface", 0.0, "1", "1 = free-surface image (surface cutoff)"),
+        Param("afterflow", 1.0, "1", "1 = afterflow velocity term for spherical waves", flag=True),
+        Param("free_surface", 0.0, "1", "1 = free-surface image (surface cutoff)", flag=True),
         *_vec("surface_point", (0.0, 0.0, 10.0), "m", "a point of the free surface"),
         *_vec("surface_normal", (0.0, 0.0, 1.0), "1", "upward free-surface normal"),
-        Param("cavitation", 0.0, "1", "1 = cavitation floor on the total absolute pressure"),
+        Param("cavitation", 0.0, "1", "1 = cavitation floor on the total absolute pressure", flag=True),
         Param("p_atm", 101325.0, "Pa", "atmospheric pressure"),
         Param("p_vapour", 2300.0, "Pa", "vapour pressure (cavitation floor)"),
         Param("gravity", 9.81, "m/s2", "gravity (hydrostatic pressure below the free surface)"),
         Param("operator_cache", 1.0, "1", "1 = reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
-              "(default ~/.cache/undex-cosim/fmus/bem), 0 = always assemble"),
+              "(default ~/.cache/undex-cosim/fmus/bem), 0 = always assemble", flag=True),
     )
 
     def _wave(self, rho, c):

@@ -20,8 +20,8 @@ class RigidBodySlave(_base.UnitSlave):
     parameters = (
         Param("mass", 0.0, "kg", "total mass; 0 = surface_density * wet area"),
         Param("surface_density", 100.0, "kg/m2", "mass per wet area (used when mass = 0)"),
-        Param("fixed", 0.0, "1", "1 = infinitely heavy (never moves)"),
-        Param("rotational", 0.0, "1", "1 = also integrate rigid rotation"),
+        Param("fixed", 0.0, "1", "1 = infinitely heavy (never moves)", flag=True),
+        Param("rotational", 0.0, "1", "1 = also integrate rigid rotation", flag=True),
     )
 
     def make_solver(self):

@@ -48,23 +48,31 @@ class SPHShellSlave(_base.UnitSlave):
 
     def _supports(self):
         out = []
-        for i, s in enumerate(self.config.get("supports", [])):
-            s = dict(s)
-            kind = s.pop("kind")
-            if "axis" in s:
-                nodes = _shell.near_plane(s.pop("axis"), float(s.pop("value", 0.0)),
-                                          float(s.pop("tol", 1e-6)))
-            else:
-                nodes = np.asarray(s.pop("nodes"), dtype=np.int64)
-            if "direction" in s:
-                s["direction"] = tuple(float(x) for x in s["direction"])
-            out.append(_shell.Support(kind, nodes, **s))
+        for i, spec in enumerate(self.config.get("supports", [])):
+            try:
+                s = dict(spec)
+                kind = s.pop("kind")
+                if "axis" in s:
+                    nodes = _shell.near_plane(s.pop("axis"), float(s.pop("value", 0.0)),
+                                              float(s.pop("tol", 1e-6)))
+                else:
+                    nodes = np.asarray(s.pop("nodes"), dtype=np.int64)
+                if "direction" in s:
+                    s["direction"] = tuple(float(x) for x in s["direction"])
+                out.append(_shell.Support(kind, nodes, **s))
+            except (KeyError, TypeError, ValueError) as exc:
+                what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
+                raise ValueError(f"config.supports[{i}] = {spec!r}: {what}") from None
         return tuple(out)
 
     def make_solver(self):
         sy = self.param("sigma_y")
-        mat = _mat.Material(E=self.param("E"), nu=self.param("nu"), rho=self.param("density"),
-                            sigma_y=sy if sy > 0 else float("inf"), H=self.param("H"))
+        try:
+            mat = _mat.Material(E=self.param("E"), nu=self.param("nu"), rho=self.param("density"),
+                                sigma_y=sy if sy > 0 else float("inf"), H=self.param("H"))
+        except ValueError as exc:    # the material calls the density rho; the parameter is density
+            msg = str(exc)
+            raise ValueError("density" + msg[3:] if msg.startswith("rho:") else msg) from None
         section = _mat.ShellSection(mat, self.param("thickness"), n_layers=int(self.param("n_layers")))
         rs = self.param("rotary_scaling")
         shell = _shell.SPHShell(self.mesh, section, support=self.param("support"),
