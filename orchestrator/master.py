@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fmu import Unit, UnitError
+from .fmu import Unit, UnitError, UnitInputError
 from .mapping import InterfaceMaps
 
 
@@ -75,7 +75,9 @@ class Master:
                                       support=self.support, normal_cos_min=self.normal_cos_min,
                                       loads=self.loads)
         except ValueError as exc:
-            raise UnitError(f"interface mapping between {s.label} and {f.label} failed: {exc}") from exc
+            # the meshes and [coupling] support / normal_cos_min come from the case: bad input
+            raise UnitInputError(f"interface mapping between {s.label} and {f.label} failed: {exc} "
+                                 "(check [coupling] support and normal_cos_min, and the meshes)") from exc
         self.u_f = np.zeros((f.n, 3))
         self.v_f = np.zeros((f.n, 3))
         self.u_f_new = np.zeros((f.n, 3))

@@ -22,7 +22,6 @@ import signal
 import struct
 import subprocess
 import sys
-import textwrap
 import zipfile
 from collections import Counter
 from pathlib import Path
@@ -350,47 +349,34 @@ def test_unpack_cache_is_bounded_in_bytes(tmp_path, monkeypatch):
 
 # --- parameters refused by a unit at initialization -----------------------------------------------
 
-SHELL = textwrap.dedent("""
-    [case]
-    name = "shell"
-    [structure]
-    unit = "sph_shell"
-    mesh = { generator = "plate", lx = 1.0, ly = 1.0, nx = 4, ny = 4, normal = [-1.0, 0.0, 0.0] }
-    parameters = { PARAMS }
-    CONFIG
-    [fluid]
-    unit = "plane_wave"
-    parameters = { rho = 1000.0, c = 1500.0, P0 = 1.0e6, theta = 1.0e-4 }
-    [coupling]
-    dt = 1.0e-7
-    [time]
-    end = 1.0e-6
-    [output]
-    plots = false
-    """)
+def shell_case(tmp_path, parameters: dict, config: dict | None = None) -> Path:
+    """BASE with an SPH shell on a 4 x 4 plate (one FMU build per config for the session)."""
+    data = _copy(BASE)
+    data["structure"] = {"unit": "sph_shell", "mesh": {**BASE["structure"]["mesh"], "nx": 4, "ny": 4},
+                         "parameters": parameters, **({"config": config} if config else {})}
+    data["coupling"]["dt"], data["time"]["end"] = 1.0e-7, 1.0e-6
+    data["probes"] = []
+    return write(tmp_path, data, "shell.toml")
 
 
 @pytest.mark.parametrize("params,config,expected", [
-    ("nu = 0.5", "", "nu: expected a Poisson's ratio with 0 <= nu < 0.5, got 0.5"),
-    ("nu = 0.7", "", "nu: expected a Poisson's ratio with 0 <= nu < 0.5, got 0.7"),
-    ("density = -7850.0", "", "density: expected a finite density > 0"),
-    ('stress_points = "corners"', "", "stress_points: expected one of ('two_per_cell', 'cell_centre'), got 'corners'"),
-    ("nu = 0.3", '[structure.config]\nsupports = [{ kind = "glued", axis = "x", value = 0.0 }]',
+    ({"nu": 0.5}, None, "nu: expected a Poisson's ratio with 0 <= nu < 0.5, got 0.5"),
+    ({"nu": 0.7}, None, "nu: expected a Poisson's ratio with 0 <= nu < 0.5, got 0.7"),
+    ({"density": -7850.0}, None, "density: expected a finite density > 0"),
+    ({"stress_points": "corners"}, None,
+     "stress_points: expected one of ('two_per_cell', 'cell_centre'), got 'corners'"),
+    ({"nu": 0.3}, {"supports": [{"kind": "glued", "axis": "x", "value": 0.0}]},
      "Support.kind: expected one of ('clamped', 'simply_supported', 'symmetry', 'fixed'), got 'glued'"),
 ], ids=["nu 0.5", "nu 0.7", "negative density", "unknown stress-point layout", "unknown support kind"])
 def test_unit_refuses_parameter(tmp_path, fmu_cache, params, config, expected):
     """The SPH shell refuses the parameter at exitInitializationMode: exit 2 and its own message."""
-    case = tmp_path / "shell.toml"
-    case.write_text(SHELL.replace("PARAMS", params).replace("CONFIG", config))
-    rc, err = run_case_file(case, tmp_path, fmu_cache)
+    rc, err = run_case_file(shell_case(tmp_path, params, config), tmp_path, fmu_cache)
     assert rc == 2, err
     assert "structure FMU sph_shell-" in err and "exitInitializationMode" in err and expected in err, err
 
 
 def test_integer_parameter_takes_an_integer(tmp_path, fmu_cache):
-    case = tmp_path / "shell.toml"
-    case.write_text(SHELL.replace("PARAMS", "n_layers = 2.5").replace("CONFIG", ""))
-    rc, err = run_case_file(case, tmp_path, fmu_cache)
+    rc, err = run_case_file(shell_case(tmp_path, {"n_layers": 2.5}), tmp_path, fmu_cache)
     assert rc == 2 and "[structure.parameters]: n_layers: expected an integer" in err, err
 
 
