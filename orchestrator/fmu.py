@@ -95,7 +95,10 @@ def read_model_info(path) -> ModelInfo:
         if typ is None:
             continue
         try:
-            variables[a["name"]] = Variable(a["name"], int(a["valueReference"]), a.get("causality", "local"),
+            vr = int(a["valueReference"])
+            if not 0 <= vr < 2**32:                 # fmi2ValueReference: unsigned 32 bits
+                raise ValueError
+            variables[a["name"]] = Variable(a["name"], vr, a.get("causality", "local"),
                                             a.get("variability", "continuous"), typ.tag, typ.get("start"))
         except (KeyError, ValueError):
             raise UnitInputError(f"{path}: a ScalarVariable without a valid name or integer "
