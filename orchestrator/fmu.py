@@ -235,6 +235,27 @@ def _dispatch_log(env, instance, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 
 
+def release_pythonfmu_state(fmu) -> None:
+    """Release the interpreter state of a pythonfmu FMU's binary now, in a Python host, instead of
+    at process exit (no-op for other FMUs). Call after its instances are freed.
+
+    pythonfmu's binary keeps a static ``shared_ptr`` to its Python state and releases it again in a
+    library destructor (``finalizePythonInterpreter``) that runs after the static has been
+    destroyed at exit: a use-after-free of the shared_ptr's control block (valgrind: "invalid read
+    of size 4 in finalizePythonInterpreter ... inside a block of size 128 free'd" in
+    ``__run_exit_handlers``). It corrupts the heap at random: ``corrupted double-linked list``
+    aborts at exit of 2 of 17 runs with the paper-mesh fluid. Called while the process runs, the
+    same function releases the state normally and leaves an empty pointer for the exit path. Safe
+    in a Python host: that state never finalizes an interpreter it did not start, and an instance
+    still alive keeps its own reference (a later fmi2Instantiate creates a new state)."""
+    try:
+        fn = fmu.dll.finalizePythonInterpreter
+    except AttributeError:
+        return
+    fn.argtypes, fn.restype = [], None
+    fn()
+
+
 class Unit:
     """One FMU instance in a role (``"structure"`` or ``"fluid"``).
 
@@ -364,6 +385,7 @@ class Unit:
 
     def close(self) -> None:
         if self._fmu is not None and getattr(self, "_fatal", False):
+            release_pythonfmu_state(self._fmu)
             self._fmu = None          # after fmi2Fatal the FMI standard forbids terminate/free
         if self._fmu is not None:
             try:
@@ -374,6 +396,7 @@ class Unit:
                 self._fmu.freeInstance()
             except Exception:
                 pass
+            release_pythonfmu_state(self._fmu)
             self._fmu = None
         if self._unzip is not None and not self._unzip[1]:
             shutil.rmtree(self._unzip[0], ignore_errors=True)

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -186,6 +187,7 @@ _PLAIN_FMPY = """
 import sys
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from orchestrator.fmu import release_pythonfmu_state
 path = sys.argv[1]
 md = read_model_description(path)
 fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
@@ -198,21 +200,27 @@ for k in range(3):
     fmu.doStep(currentCommunicationPoint=k * 1e-6, communicationStepSize=1e-6)
 fmu.terminate()
 fmu.freeInstance()
+release_pythonfmu_state(fmu)
 print("done")
 """
 
 
 def test_daa_fluid_plain_fmpy_exits_cleanly(tmp_path, fmu_cache):
-    """The daa_fluid FMU driven by plain fmpy (default callbacks: instantiate, 3 doStep, terminate,
-    freeInstance) exits 0 in fresh processes: issue 12 saw 'corrupted double-linked list' aborts at
-    exit in 2 of ~17 such runs (not reproduced since: 0 of 30 on this sphere mesh)."""
+    """The daa_fluid FMU driven by plain fmpy (instantiate, 3 doStep, terminate, freeInstance, then
+    ``release_pythonfmu_state`` as Unit.close does) exits 0 in fresh processes. Without the release,
+    pythonfmu's library destructor releases a static shared_ptr already destroyed at exit (found
+    with valgrind) and 2 of 17 runs with the paper-mesh fluid aborted with 'corrupted double-linked
+    list'; the abort is random (heap layout, load), so this test can only catch it by chance: it
+    runs the sequence on a coarse sphere in 3 processes."""
     from fmus.build import build_fmu
     from fmus.geometry.generators import sphere
 
     fmu = build_fmu("daa_fluid", sphere(1.0, 96), fmu_cache)
     script = tmp_path / "plain.py"
     script.write_text(_PLAIN_FMPY)
+    env = {**os.environ, "UNDEX_CACHE": str(tmp_path / "c"),
+           "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     for _ in range(3):
         out = subprocess.run([sys.executable, str(script), str(fmu)], capture_output=True, text=True,
-                             timeout=300, env={**os.environ, "UNDEX_CACHE": str(tmp_path / "c")})
+                             timeout=300, env=env)
         assert out.returncode == 0 and out.stdout.strip() == "done", out.stderr[-2000:]
