@@ -245,7 +245,8 @@ def release_pythonfmu_state(fmu) -> None:
     of size 4 in finalizePythonInterpreter ... inside a block of size 128 free'd" in
     ``__run_exit_handlers``). It corrupts the heap at random: ``corrupted double-linked list``
     aborts at exit of 2 of 17 runs with the paper-mesh fluid. Called while the process runs, the
-    same function releases the state normally and leaves an empty pointer for the exit path. Safe
+    same function releases the state normally and leaves an empty pointer for the exit path (or for
+    the unloading: call it before fmpy's ``freeLibrary``, which fmpy's ``freeInstance`` calls). Safe
     in a Python host: that state never finalizes an interpreter it did not start, and an instance
     still alive keeps its own reference (a later fmi2Instantiate creates a new state)."""
     try:
@@ -392,11 +393,15 @@ class Unit:
                 self._fmu.terminate()
             except Exception:
                 pass
-            try:
-                self._fmu.freeInstance()
+            try:     # fmpy's freeInstance, with the release between freeing and unloading
+                self._fmu.fmi2FreeInstance(self._fmu.component)
             except Exception:
                 pass
             release_pythonfmu_state(self._fmu)
+            try:
+                self._fmu.freeLibrary()
+            except Exception:
+                pass
             self._fmu = None
         if self._unzip is not None and not self._unzip[1]:
             shutil.rmtree(self._unzip[0], ignore_errors=True)

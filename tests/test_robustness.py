@@ -199,15 +199,16 @@ fmu.exitInitializationMode()
 for k in range(3):
     fmu.doStep(currentCommunicationPoint=k * 1e-6, communicationStepSize=1e-6)
 fmu.terminate()
-fmu.freeInstance()
+fmu.fmi2FreeInstance(fmu.component)     # fmpy's freeInstance() is this + freeLibrary()
 release_pythonfmu_state(fmu)
+fmu.freeLibrary()
 print("done")
 """
 
 
 def test_daa_fluid_plain_fmpy_exits_cleanly(tmp_path, fmu_cache):
-    """The daa_fluid FMU driven by plain fmpy (instantiate, 3 doStep, terminate, freeInstance, then
-    ``release_pythonfmu_state`` as Unit.close does) exits 0 in fresh processes. Without the release,
+    """The daa_fluid FMU driven by plain fmpy (instantiate, 3 doStep, terminate, fmi2FreeInstance,
+    ``release_pythonfmu_state``, freeLibrary, as Unit.close does) exits 0 in fresh processes. Without the release,
     pythonfmu's library destructor releases a static shared_ptr already destroyed at exit (found
     with valgrind) and 2 of 17 runs with the paper-mesh fluid aborted with 'corrupted double-linked
     list'; the abort is random (heap layout, load), so this test can only catch it by chance: it
