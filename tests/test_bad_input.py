@@ -433,6 +433,19 @@ FIELDS = [
     ((), "probes"), ((), "coupling"), ((), "time"), ((), "extra"),
 ]
 
+class _Scale(float):
+    """An edit that multiplies the current number (or each number of a list) by this factor, so
+    that part of the fuzzed cases stay valid and reach the units."""
+
+
+def _scaled(old, factor):
+    if isinstance(old, bool) or not isinstance(old, (int, float, list)):
+        return old
+    if isinstance(old, list):
+        return [_scaled(x, factor) for x in old]
+    return type(old)(old * factor) if isinstance(old, float) else int(old * factor)
+
+
 _floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                     st.sampled_from([0.0, -0.0, -1.0, 1e-300, 1e300, 5e-324, 0.5, 1.5, 2.0]))
 _ints = st.one_of(st.integers(-3, 3), st.integers(-2**63, 2**63 - 1), st.sampled_from([2**31, -2**31 - 1]))
@@ -441,6 +454,7 @@ _strings = st.one_of(st.sampled_from(["", "x", "value", "normal", "implicit", "m
                      st.text(max_size=12))
 _scalars = st.one_of(_floats, _ints, _strings, st.booleans(), st.datetimes(), st.dates(), st.times())
 VALUES = st.one_of(
+    st.sampled_from([0.5, 2.0, 3.0, 0.1, 10.0, -1.0, 0.0]).map(_Scale),
     _scalars,
     st.lists(st.one_of(_floats, _ints), max_size=5),
     st.lists(_scalars, max_size=3),
@@ -463,6 +477,9 @@ def _edit(data, where, key, value):
         return False
     if value is _DELETE:
         d.pop(key, None)
+    elif isinstance(value, _Scale):
+        if key in d:
+            d[key] = _scaled(d[key], float(value))
     else:
         d[key] = value
     return True
@@ -471,7 +488,7 @@ def _edit(data, where, key, value):
 CASE_COUNTS = Counter()
 
 
-@settings(max_examples=300, deadline=None, derandomize=True, database=None,
+@settings(max_examples=500, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(edits=st.lists(st.tuples(st.sampled_from(FIELDS), VALUES), min_size=1, max_size=3))
 def test_fuzz_case_fields(tmp_path, fmu_cache, base_fmus, no_build, edits):
@@ -553,7 +570,7 @@ def _mutate(members: dict, mutation) -> bytes | dict:
     return kind
 
 
-@settings(max_examples=150, deadline=None, derandomize=True, database=None,
+@settings(max_examples=200, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(mutation=_mutation, role=st.sampled_from(["fluid", "structure"]))
 def test_fuzz_fmu_archives(tmp_path, base_fmus, mutation, role):
