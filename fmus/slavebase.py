@@ -50,6 +50,8 @@ class Param:
     ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer" or "String";
     ``choices`` the allowed values of a String or a 0/1 flag (model description:
     ``VendorAnnotations/Tool[@name="undex-cosim"]/Unit/Parameter/@allowed``, see ``undex params``).
+    A Real with ``choices`` (a flag: :func:`flag`) takes only those values (checked at
+    initialization, like the finiteness of every Real).
     """
 
     name: str
@@ -384,9 +386,22 @@ class UnitSlave(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = start_time
 
+    def _check_parameters(self):
+        """Every Real parameter finite, every flag 0 or 1 (ValueError naming the first that is not)."""
+        for prm in self.parameters:
+            if prm.kind != "Real":
+                continue
+            v = float(self.store[self.param_index[prm.name]])
+            if not np.isfinite(v):
+                raise ValueError(f"{prm.name}: expected a finite number, got {v!r}")
+            if prm.choices and v not in prm.choices:
+                raise ValueError(f"{prm.name}: expected one of {', '.join(map(str, prm.choices))} "
+                                 f"({prm.description}), got {v!r}")
+
     def exit_initialization_mode(self):
         try:
             self._check_inputs()
+            self._check_parameters()
             self.solver = self.make_solver()
             self.publish()
         except Exception as exc:  # reported through the FMI logger, status error

@@ -149,9 +149,11 @@ def main(argv=None) -> int:
 
 def _main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    from interface.check import FMUFileError
+
     from .case import CaseError
     from .checkpoint import CheckpointError
-    from .fmu import UnitError
+    from .fmu import UnitError, UnitInputError
     from .implicit import CouplingError
     from .run import ContractError, StabilityError
 
@@ -172,7 +174,7 @@ def _main(argv=None) -> int:
             return 0
         if args.cmd == "sweep":
             return _sweep(args)
-        from .case import load_case
+        from .case import check_folder, load_case
         if args.cmd == "build":
             from .run import build_case
             case = load_case(args.case)
@@ -191,6 +193,8 @@ def _main(argv=None) -> int:
             case.output_dir = Path(args.resume)
             every = every or resume.every
         else:
+            if args.out:
+                check_folder(args.out, "--out")
             case = load_case(args.case or DEFAULT_CASE, output_dir=args.out)
         install_stop_handlers()
         summary = run_case(case, cache=args.cache, progress=args.progress,
@@ -201,8 +205,10 @@ def _main(argv=None) -> int:
         for p in summary.get("plots", []):
             print(f"  plot: {p}")
         return 0
-    except (CaseError, ContractError, StabilityError, CouplingError, CheckpointError,
+    except (CaseError, ContractError, StabilityError, CouplingError, CheckpointError, FMUFileError,
+            UnitInputError,
             FileNotFoundError) as exc:
+        # bad input: the message names the file, key, FMU or variable
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except UnitError as exc:

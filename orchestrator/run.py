@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import sys
 import time
@@ -15,7 +16,7 @@ import interface.check as check_module
 import interface.contract as contract_module
 from interface.check import check_fmu
 
-from .case import Case, CaseError
+from .case import Case, CaseError, check_folder
 from . import fmu as fmu_module
 from .fmu import Unit, UnitError, default_cache, file_digest
 from .master import Master
@@ -57,7 +58,7 @@ def build_case(case: Case, cache=None, *, force=False) -> dict[str, Path]:
     """FMU path per role, building ours into ``cache`` (reused when unchanged)."""
     from fmus.build import build_fmu
 
-    cache = Path(cache) if cache else default_cache()
+    cache = check_folder(cache, "--cache") if cache else check_folder(default_cache(), "$UNDEX_CACHE")
     paths, meshes = {}, {}
     for spec in (case.structure, case.fluid):
         if spec.fmu is not None:
@@ -152,21 +153,42 @@ def fmi_parameters(unit: Unit, params: dict, where: str) -> dict:
 def parameter_values(variables: dict, label: str, params: dict, where: str) -> dict:
     """Case parameters -> {FMI name: value} against an FMU's variables (``ModelInfo.variables``):
     lists expand to name[1..k]; a name that is not a parameter, or a value of the wrong type, is a
-    CaseError naming ``where`` (file and table), the key and the valid names."""
+    CaseError naming ``where`` (file and table), the key and the valid names.
+
+    A vector parameter (the FMU declares ``name[1..k]``) must be given whole, as a list of k
+    numbers: a shorter list would leave the last components at their start values. An Integer
+    parameter takes an integral number within 32 bits (FMI's fmi2Integer)."""
     out = {}
     avail = sorted(n for n, v in variables.items() if v.causality == "parameter")
+    sizes: dict[str, int] = {}
+    for n in avail:
+        m = _VECTOR_ITEM.match(n)
+        if m:
+            sizes[m.group(1)] = max(sizes.get(m.group(1), 0), int(m.group(2)))
+    shown = ", ".join(sorted({a.split("[")[0] for a in avail})) or "none"
     for k, v in params.items():
+        if k in sizes and k not in variables:
+            if not isinstance(v, list) or len(v) != sizes[k]:
+                got = f"a list of {len(v)}" if isinstance(v, list) else repr(v)
+                raise CaseError(f"{where}: {k}: {label} declares the vector parameter "
+                                f"{k}[1..{sizes[k]}]: expected a list of {sizes[k]} numbers, got {got}")
         items = [(f"{k}[{i}]", x) for i, x in enumerate(v, 1)] if isinstance(v, list) else [(k, v)]
         for name, x in items:
             var = variables.get(name)
             if var is None or var.causality != "parameter":
-                shown = ", ".join(sorted({a.split("[")[0] for a in avail})) or "none"
                 raise CaseError(f"{where}: {k}: {label} has no parameter {name!r} "
                                 f"(its parameters: {shown}; see `undex params`)")
             if isinstance(x, str) != (var.type == "String"):
                 raise CaseError(f"{where}: {k}: expected a {var.type} value for {name!r}, got {x!r}")
+            if var.type in ("Integer", "Enumeration") and not isinstance(x, bool) and (
+                    x != int(x) or not -2**31 <= x < 2**31):
+                raise CaseError(f"{where}: {k}: expected an integer (32 bits) for the {var.type} "
+                                f"parameter {name!r}, got {x!r}")
             out[name] = x
     return out
+
+
+_VECTOR_ITEM = re.compile(r"^(\w+)\[(\d+)\]$")
 
 
 # --- running ----------------------------------------------------------------------------------------
@@ -198,8 +220,10 @@ def _probes(case: Case, master: Master) -> list[Probe]:
                             f"{p.field!r} (it has: {', '.join(sorted(unit.fields))})")
         x = master.xs if p.unit == "structure" else master.xf
         n = master.ns if p.unit == "structure" else master.nf
-        i = nearest_index(x, p.point)
         vec = unit.fields[p.field].ndim == 2
+        per_item = unit.role.field(p.field).per_item > 0
+        # a field with one value per item: the item nearest the point; a global scalar: its value
+        i = nearest_index(x, p.point) if per_item else 0
         d = None
         if vec and p.component in "xyz":
             d = np.eye(3)["xyz".index(p.component)]
@@ -238,6 +262,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
     :class:`orchestrator.checkpoint.Checkpoint` of this output folder to continue from."""
     from .checkpoint import Checkpointer
     t_wall = time.perf_counter()
+    check_folder(case.output_dir, f"{case.path}: [output] dir")    # before anything is built
     paths = paths or build_case(case, cache)
     t_build = time.perf_counter() - t_wall
     check_units(paths, cache=Path(cache) if cache else default_cache())
@@ -254,7 +279,11 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
     master = Master(s, f, loads=case.loads, support=case.support,
                     normal_cos_min=case.normal_cos_min, order=case.order, implicit=implicit)
     out = Path(case.output_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CaseError(f"{case.path}: output folder {out}: cannot be created "
+                        f"({exc.strerror or exc})") from None
     ckpt = Checkpointer(out, checkpoint_every, resume)
     ckpt.check_units((s, f))
     h5 = out / "results.h5"
