@@ -10,7 +10,8 @@ After every step the master checks what it read from the units:
   when the fluid exposes ``p_inc``, ``rho`` and ``c``. For a plane wave on a wall the bound holds
   exactly with factor 1: the work per unit area is p v = (2 p_inc - rho c v) v <= p_inc^2 / (rho c)
   (docs/coupling.md §5). Curvature, added mass and the wall's own motion move real
-  cases below it (the capped cylinder stores ~2 % of W_inc); the default factor 10 leaves room for
+  cases below it (the default capped-cylinder case peaks at E = 0.34 W_inc early on, 0.02 W_inc at
+  the end); the default factor 10 leaves room for
   bodies that gather energy beyond their own area, while an unstable coupling, whose energy grows
   geometrically, crosses it within a few steps of leaving the physical range.
   Without those outputs the bound is ``energy_factor`` times the largest interface work the master
