@@ -395,8 +395,9 @@ class UnitSlave(Fmi2Slave):
             if not np.isfinite(v):
                 raise ValueError(f"{prm.name}: expected a finite number, got {v!r}")
             if prm.choices and v not in prm.choices:
-                raise ValueError(f"{prm.name}: expected one of {', '.join(map(str, prm.choices))} "
-                                 f"({prm.description}), got {v!r}")
+                what = "a flag" if tuple(prm.choices) == (0, 1) else "one of these"
+                raise ValueError(f"{prm.name}: expected {' or '.join(map(str, prm.choices))} "
+                                 f"({what}: {prm.description}), got {v!r}")
 
     def exit_initialization_mode(self):
         try:
