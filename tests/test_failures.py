@@ -172,7 +172,7 @@ def test_signal_stops_a_run_inside_a_hung_step(tmp_path, fmu_cache, hanging_stru
     h5 = tmp_path / "o" / "results.h5"
     deadline = time.time() + 300
     n = 0
-    while time.time() < deadline and n < 2:           # the step-3 record is written: then hung
+    while time.time() < deadline and n < 1:      # the run has started stepping (step 0 flushed)
         time.sleep(0.2)
         assert proc.poll() is None, proc.stderr.read().decode()
         if h5.exists():
@@ -181,7 +181,9 @@ def test_signal_stops_a_run_inside_a_hung_step(tmp_path, fmu_cache, hanging_stru
                     n = completed_steps(f)
             except OSError:
                 n = 0
-    time.sleep(1.0)
+    # steps 1-4 take milliseconds: the unit is inside its hung step 5 well before the signal
+    # (the summary's step count and message below prove it)
+    time.sleep(2.0)
     t0 = time.monotonic()
     for sig in signals:
         proc.send_signal(sig)
@@ -195,8 +197,8 @@ def test_signal_stops_a_run_inside_a_hung_step(tmp_path, fmu_cache, hanging_stru
     summary = _summary(tmp_path / "o")
     assert summary["status"] == "interrupted" and summary["steps"] == HANG_STEP - 1
     assert "abandoned" in summary["message"]
-    with open_results(h5) as f:
-        assert completed_steps(f) >= 2
+    with open_results(h5) as f:            # steps 0 and 3 recorded (every = 3), flushed at the stop
+        assert completed_steps(f) == 2
 
 
 def test_interrupt_records_the_last_completed_step(tmp_path, fmu_cache):
