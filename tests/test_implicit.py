@@ -11,6 +11,7 @@ a margin of ~90; a 0.2 % bound is asserted.
 """
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -94,9 +95,13 @@ def test_explicit_beyond_the_limit_is_refused_then_diverges(tmp_path, fmu_cache)
                           "--out", str(tmp_path / "o"), "--no-plots"], capture_output=True, text=True)
     assert out.returncode == 2 and "rho*c*dt/m = 3 >= 2" in out.stderr, out.stderr
     assert 'coupling.scheme = "implicit"' in out.stderr and "Traceback" not in out.stderr
-    # forced to run anyway, the explicit scheme grows without bound (amplification |1 - a| = 2)
-    t, v, s = _run(tmp_path, fmu_cache, dt=2e-6, check="false", tag="forced")
-    assert np.abs(v).max() > 1e6 * 2 * 1e6 / 1.5e6 or s["status"] != "completed"
+    # forced to run anyway, the explicit scheme grows without bound (amplification |1 - a| = 2):
+    # the divergence check stops it (orchestrator.monitor) long before overflow, and says so
+    from orchestrator.monitor import DivergenceError
+    with pytest.raises(DivergenceError, match=r"diverged at step \d+ .*exceeds 10 x the incident"):
+        _run(tmp_path, fmu_cache, dt=2e-6, check="false", tag="forced")
+    summary = json.loads((tmp_path / "out_forced" / "summary.json").read_text())
+    assert summary["status"] == "diverged" and 0 < summary["steps"] < 100
 
 
 def test_implicit_refuses_unit_without_rollback(tmp_path, fmu_cache):
