@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import re
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
@@ -121,9 +122,10 @@ def model_description_bytes(path) -> bytes:
             return z.read("modelDescription.xml")
     except KeyError:
         raise FMUFileError(f"{path}: not an FMU (no modelDescription.xml)") from None
-    except (zipfile.BadZipFile, EOFError, OSError, NotImplementedError, RuntimeError,
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError,
             ValueError) as exc:
-        # a corrupt member (bad CRC, truncated data), an unsupported compression or an encrypted entry
+        # a corrupt member (bad CRC, truncated or invalid deflate data), an unsupported compression
+        # or an encrypted entry
         raise FMUFileError(f"{path}: modelDescription.xml cannot be read ({exc})") from None
 
 

@@ -22,6 +22,7 @@ import threading
 import time
 import weakref
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -242,7 +243,8 @@ def _extract(path, folder: Path) -> None:
         extract(str(path), unzipdir=str(folder))
     except FMUFileError as exc:
         raise UnitInputError(str(exc)) from None
-    except (zipfile.BadZipFile, EOFError, NotImplementedError, RuntimeError, ValueError) as exc:
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, RuntimeError,
+            ValueError) as exc:
         raise UnitInputError(f"{path}: the FMU archive cannot be unpacked ({exc})") from None
     except OSError:
         raise
