@@ -64,6 +64,8 @@ class _Worker:
     re-raised in the caller; the hand-over costs two thread switches per call."""
 
     def __init__(self, name):
+        #: called (in the waiting thread) once a call has lasted 1 s
+        self.on_long_call = None
         self._jobs = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._loop, name=f"undex-{name}", daemon=True)
         self._thread.start()
@@ -87,8 +89,12 @@ class _Worker:
         self._jobs.put((fn, box, done))
         start = time.monotonic()
         stop_seen = None
+        waited = False
         while not done.wait(0.05 if stop_seen is not None else 0.25):
             now = time.monotonic()
+            if not waited and now - start >= 1.0 and self.on_long_call is not None:
+                waited = True           # e.g. flush the results while a unit takes its time
+                self.on_long_call()
             if STOP.is_set() and stop_seen is None:
                 stop_seen = now
             if stop_seen is not None and now - stop_seen >= STOP_GRACE:
@@ -400,6 +406,9 @@ class Unit:
         self.step_timeout, self.init_timeout = step_timeout, init_timeout
         self._worker: _Worker | None = None
         self._hung = False
+        #: called once a blocking call has lasted 1 s (run_case: flush the results, so that a
+        #: reader sees every recorded step even while a unit hangs)
+        self.on_long_call = None
 
     # --- life cycle ------------------------------------------------------------------------------------
     def instantiate(self, parameters: dict | None = None, start_time: float = 0.0) -> None:
@@ -634,6 +643,7 @@ class Unit:
                 return fn()
             if self._worker is None:
                 self._worker = _Worker(self.name)
+            self._worker.on_long_call = self.on_long_call
             try:
                 return self._worker.call(fn, timeout, f"{self.label}: {what}")
             except (UnitTimeout, KeyboardInterrupt):

@@ -326,6 +326,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
                  "coupling_order": case.order, "loads": case.loads, "same_mesh": same_mesh,
                  "scheme": case.scheme}
         writer = ckpt.results_writer(h5, series, static=static, attrs=attrs)
+        s.on_long_call = f.on_long_call = writer.flush
 
         # output fields a probe reads that the master does not fetch every step (p_inc, p_sca):
         # fetched before the probes are evaluated, so they are of the recorded step

@@ -172,7 +172,9 @@ def test_signal_stops_a_run_inside_a_hung_step(tmp_path, fmu_cache, hanging_stru
     h5 = tmp_path / "o" / "results.h5"
     deadline = time.time() + 300
     n = 0
-    while time.time() < deadline and n < 1:      # the run has started stepping (step 0 flushed)
+    # steps 0 and 3 are recorded (every = 3), then step 5 hangs: the master flushes the results
+    # once the hung call has lasted 1 s, so a reader sees both while the unit hangs
+    while time.time() < deadline and n < 2:
         time.sleep(0.2)
         assert proc.poll() is None, proc.stderr.read().decode()
         if h5.exists():
@@ -181,9 +183,8 @@ def test_signal_stops_a_run_inside_a_hung_step(tmp_path, fmu_cache, hanging_stru
                     n = completed_steps(f)
             except OSError:
                 n = 0
-    # steps 1-4 take milliseconds: the unit is inside its hung step 5 well before the signal
-    # (the summary's step count and message below prove it)
-    time.sleep(2.0)
+    assert n == 2, "the recorded steps were not flushed while the unit hung"
+    time.sleep(0.5)
     t0 = time.monotonic()
     for sig in signals:
         proc.send_signal(sig)
