@@ -169,6 +169,15 @@ def test_signal_stops_a_run_inside_a_hung_step(tmp_path, fmu_cache, hanging_stru
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(case), "--cache",
                              str(fmu_cache), "--out", str(tmp_path / "o"), "--no-plots"],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        _stop_hung_run(proc, tmp_path, signals)
+    finally:
+        if proc.poll() is None:       # a failed check must not leave the busy-looping unit behind
+            proc.kill()
+            proc.wait(timeout=30)
+
+
+def _stop_hung_run(proc, tmp_path, signals):
     h5 = tmp_path / "o" / "results.h5"
     deadline = time.time() + 300
     n = 0
