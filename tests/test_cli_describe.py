@@ -10,7 +10,6 @@ import os
 import re
 import subprocess
 import sys
-import textwrap
 import zipfile
 from importlib.metadata import version
 from pathlib import Path
@@ -19,7 +18,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 
-from fmus.build import UNITS, build_fmu
+from fmus.build import UNITS
 from fmus.geometry import generators
 from fmus.geometry.generators import plate
 from interface import contract

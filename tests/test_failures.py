@@ -17,6 +17,7 @@ import pytest
 from orchestrator.results import completed_steps, open_results
 
 sys.path.insert(0, str(Path(__file__).parent))
+from runwatch import wait_for_recorded_steps  # noqa: E402
 from thirdparty.build import build_tp  # noqa: E402
 
 PLATE = '{ generator = "plate", lx = 1.0, ly = 1.0, nx = 2, ny = 2, normal = [-1.0, 0.0, 0.0] }'
@@ -179,19 +180,9 @@ def test_signal_stops_a_run_inside_a_hung_step(tmp_path, fmu_cache, hanging_stru
 
 def _stop_hung_run(proc, tmp_path, signals):
     h5 = tmp_path / "o" / "results.h5"
-    deadline = time.time() + 300
-    n = 0
     # steps 0 and 3 are recorded (every = 3), then step 5 hangs: the master flushes the results
     # once the hung call has lasted 1 s, so a reader sees both while the unit hangs
-    while time.time() < deadline and n < 2:
-        time.sleep(0.2)
-        assert proc.poll() is None, proc.stderr.read().decode()
-        if h5.exists():
-            try:
-                with open_results(h5) as f:
-                    n = completed_steps(f)
-            except OSError:
-                n = 0
+    n = wait_for_recorded_steps(proc, h5, 2)
     assert n == 2, "the recorded steps were not flushed while the unit hung"
     time.sleep(0.5)
     t0 = time.monotonic()

@@ -13,6 +13,9 @@ import pytest
 
 from orchestrator.results import completed_steps, open_results
 
+sys.path.insert(0, str(Path(__file__).parent))
+from runwatch import wait_for_recorded_steps  # noqa: E402
+
 GOOD = """
 [case]
 name = "ok"
@@ -109,17 +112,7 @@ def test_killed_run_leaves_readable_file(tmp_path, fmu_cache):
                              str(fmu_cache), "--out", str(tmp_path / "o"), "--no-plots"],
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     h5 = tmp_path / "o" / "results.h5"
-    deadline = time.time() + 240
-    n = 0
-    while time.time() < deadline and n < 200:
-        time.sleep(0.5)
-        assert proc.poll() is None, proc.stderr.read().decode()
-        if h5.exists():
-            try:
-                with open_results(h5) as f:
-                    n = completed_steps(f)
-            except OSError:
-                n = 0
+    wait_for_recorded_steps(proc, h5, 200, timeout=240, poll=0.5)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     with open_results(h5) as f:

@@ -11,7 +11,7 @@ from fmus.geometry.generators import cube_sphere, plate, sphere
 from fmus.sph_shell import SPHShell
 from fmus.sph_shell.discretization import triangle_area_vectors
 from fmus.sph_shell.rotation import quaternion_rotate, quaternion_step
-from shell_cases import KERNEL_CASES, kernel_case, section, ss_plate
+from shell_cases import KERNEL_CASES, kernel_case, section
 
 TOL = 1e-13
 
