@@ -211,9 +211,10 @@ def test_bad_key_or_value_exits_2_before_anything_runs(tmp_path, capsys, fmu_cac
 
 
 def test_resume_after_interrupt(tmp_path, fmu_cache, cluster):
-    # three members of 1,500 steps on one worker, one after the other: interrupted after the first
-    s = sweep_of_taylor(tmp_path, "long", {"fluid.parameters.P0": [1.0e6, 2.0e6, 3.0e6],
-                                           "time.end": [3.0e-4]})
+    # five members of 6,000 steps on one worker, one after the other: interrupted after the first
+    # (with three of 1,500 the rest could finish before the interrupt landed: seen once)
+    s = sweep_of_taylor(tmp_path, "long", {"fluid.parameters.P0": [1.0e6, 2.0e6, 3.0e6, 4.0e6, 5.0e6],
+                                           "time.end": [1.2e-3]})
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     p = subprocess.Popen([sys.executable, "-m", "orchestrator", "sweep", str(s), "--workers", "1",
                           "--cache", str(fmu_cache), "--no-plots"], cwd=REPO, env=env,
@@ -239,17 +240,17 @@ def test_resume_after_interrupt(tmp_path, fmu_cache, cluster):
     assert "cancelled" in out and "m000" in out     # the table of what finished
     rows = {r["member"]: r for r in _rows(tmp_path / "long" / "sweep.csv")}
     done = {k for k, r in rows.items() if r["status"] == "completed"}
-    assert "m000" in done and len(done) < 3           # the others cancelled
+    assert "m000" in done and len(done) < 5           # the others cancelled
     assert {r["status"] for r in rows.values()} == {"completed", "cancelled"}
     h5 = {k: (tmp_path / "long" / k / "results.h5").stat().st_mtime_ns for k in done}
     res = run_sweep(load_sweep(s), resume=True, scheduler=cluster.scheduler_address,
                     cache=fmu_cache, plots=False)
-    assert res["status"] == {"completed": 3}
+    assert res["status"] == {"completed": 5}
     # the members completed before the interrupt were not run again, the others were
     assert {k: (tmp_path / "long" / k / "results.h5").stat().st_mtime_ns for k in done} == h5
     assert {m["member"] for m in res["members"] if m.get("resumed")} == done
-    peaks = [float(_rows(res["csv"])[i]["v.peak"]) for i in range(3)]
-    assert peaks == pytest.approx(peaks[0] * np.arange(1, 4), rel=1e-9)   # linear in P0
+    peaks = [float(_rows(res["csv"])[i]["v.peak"]) for i in range(5)]
+    assert peaks == pytest.approx(peaks[0] * np.arange(1, 6), rel=1e-9)   # linear in P0
 
 
 def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatch):
@@ -286,7 +287,7 @@ def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatc
         dir = "{tmp_path / 'o'}"
         """)
     res = run_sweep(load_sweep(s), scheduler=cluster.scheduler_address, cache=fmu_cache)
-    assert res["status"] == {"completed": 3}
+    assert res["status"] == {"completed": 5}
     (op,) = res["operators"]             # one distinct mesh: one assembly, in the client
     assert op["found"] is False
     files = list((tmp_path / "undex_cache" / "bem").glob("bem-*.npz"))
