@@ -240,7 +240,10 @@ def _sweep(args) -> int:
 
     def stop(signum, frame):          # SIGTERM stops like Ctrl-C: the table of what finished
         raise KeyboardInterrupt
+    # both explicitly: a process started with SIGINT ignored (by a shell's background job, a batch
+    # system or a test runner) would otherwise ignore Ctrl-C for the whole sweep
     signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     res = run_sweep(sweep, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                     cache=args.cache, plots=False if args.no_plots else None)
     print(f"{sweep.name}: {res['status']} -> {res['csv']}")

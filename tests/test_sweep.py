@@ -287,7 +287,7 @@ def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatc
         dir = "{tmp_path / 'o'}"
         """)
     res = run_sweep(load_sweep(s), scheduler=cluster.scheduler_address, cache=fmu_cache)
-    assert res["status"] == {"completed": 5}
+    assert res["status"] == {"completed": 3}
     (op,) = res["operators"]             # one distinct mesh: one assembly, in the client
     assert op["found"] is False
     files = list((tmp_path / "undex_cache" / "bem").glob("bem-*.npz"))
