@@ -1,6 +1,7 @@
 """Failures never pass silently: a diverging run stops at its first bad step (status "diverged",
 exit 1), a hung unit is abandoned after [coupling] step_timeout (exit 1) or on SIGTERM/SIGINT
-(exit 130), and an interrupted run keeps its last completed step whatever [output] every says."""
+(exit 130); that an interrupt between steps records the last completed step whatever
+[output] every says is tests/test_robustness.py::test_interrupted_run_keeps_completed_steps."""
 from __future__ import annotations
 
 import json
@@ -200,25 +201,3 @@ def _stop_hung_run(proc, tmp_path, signals):
     assert "abandoned" in summary["message"]
     with open_results(h5) as f:            # steps 0 and 3 recorded (every = 3), flushed at the stop
         assert completed_steps(f) == 2
-
-
-def test_interrupt_records_the_last_completed_step(tmp_path, fmu_cache):
-    """A SIGTERM between steps with [output] every = 7 still records the last completed step."""
-    case = tmp_path / "long.toml"
-    case.write_text(plate_case(100.0, 1e-5, 1.0, every=7))
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(case), "--cache",
-                             str(fmu_cache), "--out", str(tmp_path / "o"), "--no-plots"],
-                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    h5 = tmp_path / "o" / "results.h5"
-    deadline = time.time() + 300
-    while time.time() < deadline and not h5.exists():
-        time.sleep(0.3)
-    time.sleep(2.0)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err.decode()
-    summary = _summary(tmp_path / "o")
-    assert summary["status"] == "interrupted"
-    with open_results(h5) as f:
-        t = f["time"][:completed_steps(f)]
-    assert t[-1] == pytest.approx(summary["steps"] * 1e-5, rel=1e-9)

@@ -125,9 +125,11 @@ def test_killed_run_leaves_readable_file(tmp_path, fmu_cache):
 
 
 def test_interrupted_run_keeps_completed_steps(tmp_path, fmu_cache):
+    """SIGTERM between steps: exit 130, and with [output] every = 7 the last completed step is
+    recorded too (after the multiples of 7)."""
     case = tmp_path / "long.toml"
     case.write_text(textwrap.dedent(GOOD).replace("end = 1.0e-4", "end = 1.0").replace(
-        "dt = 1.0e-6", "dt = 1.0e-5"))
+        "dt = 1.0e-6", "dt = 1.0e-5") + "[output]\nevery = 7\n")
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(case), "--cache",
                              str(fmu_cache), "--out", str(tmp_path / "o"), "--no-plots"],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -143,8 +145,12 @@ def test_interrupted_run_keeps_completed_steps(tmp_path, fmu_cache):
     import json
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert summary["status"] == "interrupted"
+    steps = summary["steps"]
     with open_results(h5) as f:
-        assert completed_steps(f) == summary["steps"] + 1   # initial state + every completed step
+        t = f["time"][:completed_steps(f)]
+    # the initial state, every 7th step, and the last completed one
+    assert len(t) == steps // 7 + 1 + (steps % 7 > 0)
+    assert t[-1] == pytest.approx(steps * 1e-5, rel=1e-9)
 
 
 @pytest.mark.parametrize("defect", ["flipped cell", "open fluid surface", "reversed fluid surface"])
