@@ -1,4 +1,4 @@
-"""Surface-mesh generators: plate, sphere (cube-sphere or icosphere), cylinders.
+"""Surface-mesh generators: plate, sphere (cube-sphere or icosphere), cylinders, a hull.
 
 All lengths in m, global Cartesian frame. Every generator merges duplicate nodes and
 orients cells counter-clockwise seen from the fluid, so normals point into the fluid
@@ -14,11 +14,12 @@ from .checks import check_closed_oriented
 from .mesh import SurfaceMesh, flip_cells, merge_nodes
 
 __all__ = ["plate", "sphere", "cube_sphere", "icosphere", "capped_cylinder", "cylinder",
-           "capped_cylinder_normals", "frame_from_axis", "CASE_GENERATORS", "generator_keys",
+           "capped_cylinder_normals", "hull", "hull_profile", "frame_from_axis", "CASE_GENERATORS",
+           "generator_keys",
            "check_generator_keys"]
 
 #: the generators a case's ``mesh = { generator = ... }`` may name
-CASE_GENERATORS = ("plate", "sphere", "capped_cylinder", "cylinder")
+CASE_GENERATORS = ("plate", "sphere", "capped_cylinder", "cylinder", "hull")
 
 
 # ----------------------------------------------------------------- helpers
@@ -380,6 +381,145 @@ def capped_cylinder_normals(points, length, radius, *, axis=(1.0, 0.0, 0.0),
     if np.any(nv == 0):
         raise ValueError("points: a point lies on the axis inside the cylindrical part (no normal)")
     return v / nv[:, None]
+
+
+# -------------------------------------------------------------------- hull
+def _elliptic_cap(n: int, a: float):
+    """Cap of semi-axis ``a`` (along +z, in units of the radius) over the unit circle: the
+    half-ellipsoid z = a cos t, ρ = sin t (t ∈ [0, π/2] from the tip, rim at z = 0),
+    meshed like ``_polar_cap`` "sphere": the equiangular n × n cube-face patch around the
+    tip, then K rings of 4n quads to the rim. A patch node at polar angle θ of the unit
+    sphere goes to the meridian arc length s = θ from the tip (its azimuth kept), so the
+    patch keeps the hemisphere's meridional spacing whatever ``a``; the rings are spaced
+    conformally from the patch boundary to the rim (uniform in the conformal coordinate
+    G = ∫ ds/ρ, so meridional step = circumferential step, near-square quads),
+    K = max(1, round(mean(G_rim − G_b) / (2π / 4n))). For a = 1 this is the hemisphere
+    of ``_polar_cap``. Returns points (p, 3), quads (normal toward +z / outward) and the
+    rim azimuths (4n,)."""
+    xy, quads, bnd = _square_patch(n)
+    sq = np.c_[xy, np.ones(len(xy))]
+    sq /= np.linalg.norm(sq, axis=1)[:, None]
+    theta = np.arccos(np.clip(sq[:, 2], -1.0, 1.0))
+    azim = np.arctan2(sq[:, 1], sq[:, 0])
+    # meridian tables in the ellipse parameter t: arc length s(t) from the tip and the
+    # conformal coordinate G(t) = ln sin t − ∫_t^{π/2} w (0 at the rim), with the smooth
+    # w(τ) = (ds/dτ − cos τ) / sin τ, ds/dτ = sqrt(a² sin²τ + cos²τ); trapezoid rule
+    t = np.linspace(0.0, 0.5 * np.pi, 20001)
+    st, ct = np.sin(t), np.cos(t)
+    ds = np.sqrt(a * a * st * st + ct * ct)
+    s_t = np.concatenate([[0.0], np.cumsum(0.5 * (ds[1:] + ds[:-1]) * np.diff(t))])
+    w = np.zeros_like(t)
+    w[1:] = (ds[1:] - ct[1:]) / st[1:]                            # 0 is its limit at the tip
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(t))])
+    G = np.log(st[1:]) - (cum[-1] - cum[1:])                      # t > 0; 0 at the rim
+
+    def place(tt, phi):
+        return np.stack([np.sin(tt) * np.cos(phi), np.sin(tt) * np.sin(phi), a * np.cos(tt)], axis=-1)
+
+    if theta[bnd].max() >= s_t[-1]:
+        raise ValueError(f"elliptic cap: semi-axis ratio {a:g} too blunt for the tip patch")
+    patch = place(np.interp(theta, s_t, t), azim)
+    phi = azim[bnd]
+    G_b = np.interp(np.interp(theta[bnd], s_t, t), t[1:], G)
+    k = max(1, int(round(np.mean(-G_b) / (2.0 * np.pi / (4 * n)))))
+    Gk = G_b[None, :] * (1.0 - np.linspace(0.0, 1.0, k + 1)[:, None])
+    ring_pts = place(np.interp(Gk, G, t[1:]), phi[None, :]).reshape(-1, 3)
+    ring_pts[:4 * n] = patch[bnd]                                  # exact seam with the patch
+    ring_pts[-4 * n:] = np.c_[np.cos(phi), np.sin(phi), np.zeros(4 * n)]   # exact rim
+    ring_quads = _grid_quads(k, 4 * n, offset=len(patch), periodic_v=True)
+    return np.concatenate([patch, ring_pts]), np.concatenate([quads, ring_quads]), phi
+
+
+def _hull_lengths(length, radius, bow_length, stern_length):
+    L = _positive(length, "length")
+    r = _positive(radius, "radius")
+    a_b = 2.0 * r if bow_length is None else _positive(bow_length, "bow_length")
+    a_s = 3.0 * r if stern_length is None else _positive(stern_length, "stern_length")
+    for key, a in (("bow_length", a_b), ("stern_length", a_s)):
+        if not 0.5 * r <= a <= 4.0 * r:
+            raise ValueError(f"{key}: expected 0.5 to 4 times the radius ({0.5 * r:g} to "
+                             f"{4.0 * r:g} m), got {a:g}")
+    if L - a_b - a_s <= 0:
+        raise ValueError(f"length: the overall length {L:g} m must exceed bow_length + "
+                         f"stern_length = {a_b + a_s:g} m (no parallel mid-body left)")
+    return L, r, a_b, a_s
+
+
+def hull(length, radius, element_size, *, bow_length=None, stern_length=None,
+         axis=(1.0, 0.0, 0.0), center=(0.0, 0.0, 0.0), n_circ: int | None = None,
+         name: str = "hull") -> SurfaceMesh:
+    """Closed all-quad submarine-like body of revolution, normals outward: a semi-ellipsoidal
+    bow (semi-axes ``bow_length`` along the axis, ``radius`` across), a cylindrical parallel
+    mid-body of radius ``radius`` and a semi-ellipsoidal stern (``stern_length``).
+
+    The bow tip is at ``center − length/2 · axis``, the stern tip at ``center + length/2 ·
+    axis`` (``axis`` points from bow to stern; ``center`` is the middle of the overall
+    length). Resolution as ``capped_cylinder``: 4N quads around, N = max(1, round(π r /
+    (2h))) (or ``n_circ`` = 4N), max(1, round(L_mid / h)) along the mid-body; each end is
+    the equiangular N × N patch around its tip plus conformally spaced rings
+    (``_elliptic_cap``). Every node lies on the exact surface. Enclosed volume π r²
+    (L_mid + 2/3 (bow_length + stern_length)). Ring stiffeners are not modelled: the shell
+    units take one uniform thickness.
+
+    Keys:
+        length: overall length, bow tip to stern tip (m)
+        radius: radius of the parallel mid-body (m)
+        element_size: target element edge length h (m)
+        bow_length: axial semi-axis of the elliptic bow, 0.5 to 4 radii (m; default 2 radius)
+        stern_length: axial semi-axis of the elliptic stern, 0.5 to 4 radii (m; default 3 radius)
+        axis: direction from bow to stern (any length)
+        center: middle of the overall length (m)
+        n_circ: quads around (a multiple of 4; default 4 round(π r / (2h)))
+        name: mesh name
+    """
+    L, r, a_b, a_s = _hull_lengths(length, radius, bow_length, stern_length)
+    h = _positive(element_size, "element_size")
+    if n_circ is None:
+        n = max(1, int(round(0.5 * np.pi * r / h)))
+    else:
+        n_circ = _count(n_circ, "n_circ", minimum=4)
+        if n_circ % 4:
+            raise ValueError(f"n_circ: expected a multiple of 4, got {n_circ}")
+        n = n_circ // 4
+    z_bow, z_stern = -0.5 * L + a_b, 0.5 * L - a_s          # ends of the mid-body
+    n_ax = max(1, int(round((z_stern - z_bow) / h)))
+    stern_p, stern_c, phi = _elliptic_cap(n, a_s / r)
+    bow_p, bow_c, phi_b = _elliptic_cap(n, a_b / r)
+    if not np.array_equal(phi, phi_b):  # pragma: no cover - both come from _square_patch(n)
+        raise AssertionError("hull: bow and stern rims differ")
+    stern = r * stern_p + [0.0, 0.0, z_stern]
+    bow = r * bow_p * [1.0, 1.0, -1.0] + [0.0, 0.0, z_bow]
+    tube_p, tube_c = _tube(phi, np.linspace(z_bow, z_stern, n_ax + 1))
+    tube_p[:, :2] *= r
+    parts = [(stern, stern_c), (bow, flip_cells(bow_c)), (tube_p, tube_c)]
+    return _assemble(parts, r, L, axis, center, name, closed=True)
+
+
+def hull_profile(length, radius, *, bow_length=None, stern_length=None):
+    """Exact geometry of ``hull`` (same keys): a function ρ(z) (m) of the axial coordinate z
+    from the middle of the overall length (bow tip at −length/2), the enclosed volume (m³)
+    and the surface area (m²; a half prolate/oblate spheroid at each end: π r² (1 + a/(r e)
+    asin e), e = sqrt(1 − r²/a²), for a > r)."""
+    L, r, a_b, a_s = _hull_lengths(length, radius, bow_length, stern_length)
+    z_b, z_s = -0.5 * L + a_b, 0.5 * L - a_s
+
+    def rho(z):
+        z = np.asarray(z, dtype=float)
+        s = np.where(z < z_b, (z_b - z) / a_b, np.where(z > z_s, (z - z_s) / a_s, 0.0))
+        return r * np.sqrt(np.clip(1.0 - s * s, 0.0, None))
+
+    def half_spheroid(a):
+        if np.isclose(a, r, rtol=1e-12):
+            return 2.0 * np.pi * r * r
+        if a > r:
+            e = np.sqrt(1.0 - (r / a) ** 2)
+            return np.pi * r * r * (1.0 + a / (r * e) * np.arcsin(e))
+        e = np.sqrt(1.0 - (a / r) ** 2)
+        return np.pi * r * r + 0.5 * np.pi * a * a / e * np.log((1.0 + e) / (1.0 - e))
+
+    volume = np.pi * r * r * ((z_s - z_b) + 2.0 / 3.0 * (a_b + a_s))
+    area = 2.0 * np.pi * r * (z_s - z_b) + half_spheroid(a_b) + half_spheroid(a_s)
+    return rho, float(volume), float(area)
 
 
 # ------------------------------------------------------- case-file interface
