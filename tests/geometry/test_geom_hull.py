@@ -98,3 +98,30 @@ def test_hull_bad_input():
         hull(10, 1, 0.2, n_circ=30)
     with pytest.raises(ValueError, match="element_size"):
         hull(10, 1, 0.0)
+
+
+def test_shipped_hull_case_parses_and_its_meshes_generate_at_reduced_size():
+    from fmus.geometry.checks import check_closed, check_outward
+    from orchestrator.case import load_case, shipped_cases
+    from orchestrator.run import make_mesh
+
+    case = load_case(shipped_cases()["hull_demo"])
+    assert case.structure.unit == "sph_shell" and case.fluid.unit == "daa_fluid"
+    assert case.structure.mesh["generator"] == case.fluid.mesh["generator"] == "hull"
+    assert case.n_steps == 1000 and case.every == 20
+    k = 4.0          # element sizes x4: ~16 times fewer nodes (full size: 201,136 and 49,434)
+    meshes = {}
+    for spec in (case.structure, case.fluid):
+        small = dict(spec.mesh, element_size=spec.mesh["element_size"] * k)
+        meshes[spec.role] = make_mesh(small, f"hull_demo [{spec.role}.mesh]")
+    s, f = meshes["structure"], meshes["fluid"]
+    check_closed(f)
+    check_outward(f)
+    # nodes ~ area / h^2: the shipped sizes are ~200,000 particles and ~50,000 panels (the counts
+    # at full size are in the case file; a 10 % band around k^2 times the reduced counts)
+    assert 180_000 < s.n_points * k**2 < 220_000, s.n_points
+    assert 45_000 < f.n_cells * k**2 < 55_000, f.n_cells
+    # non-matching: the fluid mesh is coarser (h twice the structure's)
+    assert f.n_cells < s.n_points / 3
+    _rho, _V, area = hull_profile(60.0, 3.5, bow_length=7.0, stern_length=10.5)
+    assert s.total_area() == pytest.approx(area, rel=2e-3) and f.total_area() == pytest.approx(area, rel=5e-3)
