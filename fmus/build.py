@@ -14,6 +14,7 @@ import shutil
 import sys
 import tempfile
 import zipfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,9 +125,10 @@ def build_fmu(kind_name: str, mesh: SurfaceMesh, cache_dir, *, config: dict | No
         out = tmp / "out"
         old_path = list(sys.path)
         try:
-            built = FmuBuilder.build_FMU(
-                script, dest=out, project_files=[pkg, res / "unit.json", res / "mesh.npz"],
-                canGetAndSetFMUstate=True, canSerializeFMUstate=True, needsExecutionTool=True)
+            with _serialized_model_description():
+                built = FmuBuilder.build_FMU(
+                    script, dest=out, project_files=[pkg, res / "unit.json", res / "mesh.npz"],
+                    canGetAndSetFMUstate=True, canSerializeFMUstate=True, needsExecutionTool=True)
         except Exception as exc:  # pragma: no cover - reported to the user
             raise BuildError(f"building unit {kind_name!r} failed: {type(exc).__name__}: {exc}") from exc
         finally:
@@ -135,6 +137,39 @@ def build_fmu(kind_name: str, mesh: SurfaceMesh, cache_dir, *, config: dict | No
                 del sys.modules[mod]
         _deflate(built, target, kind)
     return target
+
+
+class _Serialized:
+    """Stands in for the minidom document pythonfmu pretty-prints: its bytes as they are."""
+
+    def __init__(self, data: bytes):
+        self.data = data
+
+    def toprettyxml(self, encoding=None):
+        if self.data.startswith(b"<?xml"):
+            return self.data
+        return b'<?xml version="1.0" encoding="UTF-8"?>\n' + self.data
+
+
+@contextmanager
+def _serialized_model_description():
+    """During a pythonfmu build, write the model description as ElementTree serialized it.
+
+    pythonfmu 0.7 re-parses it with minidom only to indent it (``parseString(tostring(xml))
+    .toprettyxml()`` in ``pythonfmu.builder``): 60 % of the build of a mesh-sized FMU (tens of
+    variables per mesh point) and about 1 kB of memory per variable. Without it the file is the
+    same XML without indentation (after the XML declaration). Leaves pythonfmu unchanged if it has no such ``parseString``."""
+    import pythonfmu.builder as pb
+
+    original = getattr(pb, "parseString", None)
+    if original is None:        # pragma: no cover - another pythonfmu version
+        yield
+        return
+    pb.parseString = _Serialized
+    try:
+        yield
+    finally:
+        pb.parseString = original
 
 
 def _deflate(src: Path, dst: Path, kind: UnitKind) -> None:
@@ -156,12 +191,13 @@ def documentation(kind: UnitKind, model_description: bytes, names, fname: str) -
     in fmpy, libcosim and a JVM host. ``names``: the FMU's file names (for the platforms);
     ``fname``: its file name (for the examples)."""
     from html import escape
-    from xml.etree import ElementTree
+
+    from lxml import etree      # several times faster than ElementTree on a mesh-sized file
 
     from interface import contract
     from interface.describe import default_experiment, parameter_html, parameters
 
-    root = ElementTree.fromstring(model_description)
+    root = etree.fromstring(model_description)
     ident = root.find("CoSimulation").get("modelIdentifier")
     spec = contract.ROLES[kind.role]
     count = root.find(f"ModelVariables/ScalarVariable[@name='{spec.count}']/Integer")

@@ -1,0 +1,244 @@
+"""The hull case's cost by phase (issue 17; not collected by pytest).
+
+Run from the repository root:
+    python tests/benchmarks/bench_hull.py inproc [--k K ...] [--steps N]
+    python tests/benchmarks/bench_hull.py fmu [--k K ...] [--steps N] [--operator dense|fast]
+
+The meshes are the shipped ``hull_demo`` case's with both element sizes multiplied by K (K = 1:
+the full 201,136 particles / 49,434 panels; K = 3.17: ~20,000 / ~5,000). Every phase prints its
+wall time, its CPU time (process, all threads: on a loaded machine the wall time is the CPU time
+plus waiting) and the process's peak resident memory so far.
+
+``inproc`` times the phases that grow with the structure without any FMU: mesh generation and
+checks, the shell's set-up (neighbour search, MLS operators, stable time step by Lanczos) and
+its communication steps with their sub-steps, the interface maps' set-up (structure <-> fluid,
+non-matching) and per-step application, the HDF5 recorder per recorded step. The fluid is left
+out (its cost is the operator's: tests/benchmarks/bench_daa.py, and the fast operator's own
+benchmark).
+
+``fmu`` builds the case's two FMUs at size K (FMU size, modelDescription.xml size and variable
+count), parses and checks them, and runs N communication steps through the master (the run's
+own timers: set-up, fluid, structure, mapping, exchange, output, plus the divergence monitor).
+With ``--operator fast`` the fluid gets ``operator = "fast"`` (refused while daa_fluid has no
+such parameter). The sizes ratio between two K's gives the growth exponent of every phase.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import sys
+import tempfile
+import time
+import tomllib
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+CASE = ROOT / "orchestrator" / "cases" / "hull_demo.toml"
+
+
+def rss_gb() -> float:
+    """Peak resident memory of this process so far, GB (Linux: ru_maxrss in kB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+
+
+class Phase:
+    """Times a block: wall and CPU (all threads) seconds; prints a line when it ends."""
+
+    rows: list = []
+
+    def __init__(self, name: str, k: float, note: str = ""):
+        self.name, self.k, self.note = name, k, note
+
+    def __enter__(self):
+        self.w, self.c = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall = time.perf_counter() - self.w
+        self.cpu = time.process_time() - self.c
+        if exc[0] is None:
+            Phase.rows.append((self.k, self.name, self.wall, self.cpu))
+            print(f"  {self.name:<34} wall {self.wall:9.3f} s  cpu {self.cpu:9.3f} s  "
+                  f"peak RSS {rss_gb():6.2f} GB  {self.note}", flush=True)
+        return False
+
+
+def case_spec():
+    return tomllib.loads(CASE.read_text())
+
+
+def meshes(k: float):
+    """(structure mesh, fluid mesh) of hull_demo with element sizes x k."""
+    from fmus.geometry import generators
+    from fmus.geometry.checks import check_closed_oriented
+
+    spec = case_spec()
+    out = []
+    for role in ("structure", "fluid"):
+        m = dict(spec[role]["mesh"])
+        name = m.pop("generator")
+        m["element_size"] *= k
+        with Phase(f"{role} mesh + check", k) as ph:
+            mesh = getattr(generators, name)(**m)
+            check_closed_oriented(mesh)
+        ph_note = f"{mesh.n_points} nodes, {mesh.n_cells} cells"
+        print(f"    {role}: {ph_note}")
+        out.append(mesh)
+    return out
+
+
+def inproc(k: float, steps: int) -> None:
+    from fmus.sph_shell import material as mat
+    from fmus.sph_shell.shell import SPHShell
+    from orchestrator.mapping import InterfaceMaps
+    from orchestrator.results import ResultsWriter
+
+    print(f"\nK = {k:g} (in process)")
+    ms, mf = meshes(k)
+    spec = case_spec()
+    p = spec["structure"]["parameters"]
+    section = mat.ShellSection(mat.Material(E=p["E"], nu=p["nu"], rho=p["density"]), p["thickness"])
+    with Phase("shell set-up (MLS, neighbours, dt)", k) as ph:
+        shell = SPHShell(ms, section)
+        shell.initialize(0.0)
+    dt = spec["coupling"]["dt"]
+    print(f"    {shell.n} particles, {shell.n_stress} stress points, stable dt {shell.stable_dt:.3e} s, "
+          f"{shell.n_substeps(dt)} sub-steps per {dt:g} s step")
+    pressure = np.full(shell.n, 1.0e5)
+    shell.step(0.0, dt, pressure=pressure)          # the kernels' first call (compiled or cached)
+    with Phase(f"shell {steps} steps", k) as ph:
+        for i in range(steps):
+            shell.step((i + 1) * dt, dt, pressure=pressure)
+    print(f"    per communication step {ph.wall / steps * 1e3:.1f} ms wall, {ph.cpu / steps * 1e3:.1f} ms cpu")
+    xs, ns, As = ms.points, ms.node_normals(), ms.node_areas()
+    xf, nf, Af = mf.cell_centroids(), mf.cell_normals(), mf.cell_areas()
+    with Phase("mapping set-up (conservative)", k) as ph:
+        maps = InterfaceMaps(xs, ns, As, xf, nf, Af, support=1.5, loads=spec["coupling"]["loads"])
+        N = maps.normal_motion_operator(nf)
+    uv = np.random.default_rng(0).standard_normal((3 * len(xs), 2))
+    pf = np.random.default_rng(1).standard_normal(len(xf))
+    with Phase(f"mapping x{steps} (motion + loads)", k) as ph:
+        for _ in range(steps):
+            N @ uv
+            maps.forces_to_structure(pf)
+    print(f"    per step {ph.wall / steps * 1e3:.2f} ms")
+    tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
+    try:
+        series = {"structure/u": (len(xs), 3), "structure/v": (len(xs), 3), "fluid/p": (len(xf),),
+                  "fluid/p_inc": (len(xf),), "fluid/p_sca": (len(xf),)}
+        w = ResultsWriter(tmp / "results.h5", series, static={"structure/x0": xs})
+        u = np.random.default_rng(2).standard_normal((len(xs), 3))
+        n_rec = 5
+        with Phase(f"recorder {n_rec} records", k) as ph:
+            for i in range(n_rec):
+                w.append(i * dt, {"structure/u": u, "structure/v": u, "fluid/p": pf,
+                                  "fluid/p_inc": pf, "fluid/p_sca": pf})
+            w.flush()
+        w.close()
+        size = (tmp / "results.h5").stat().st_size
+        print(f"    per record {ph.wall / n_rec * 1e3:.1f} ms, file {size / 1e6:.1f} MB "
+              f"({(size - 24 * len(xs)) / n_rec / 1e6:.2f} MB per record)")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def fmu(k: float, steps: int, operator: str) -> None:
+    from fmus.build import build_fmu
+    from orchestrator import fmu as fmu_module
+    from orchestrator.case import load_case
+    from orchestrator.monitor import DivergenceMonitor
+    from orchestrator.run import check_units, run_case
+
+    print(f"\nK = {k:g} (FMUs, operator {operator})")
+    cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
+    ms, mf = meshes(k)
+    paths = {}
+    for role, unit, mesh in (("structure", "sph_shell", ms), ("fluid", "daa_fluid", mf)):
+        with Phase(f"{role} FMU build (or reuse)", k) as ph:
+            paths[role] = build_fmu(unit, mesh, cache)
+        with zipfile.ZipFile(paths[role]) as z:
+            xml = z.getinfo("modelDescription.xml").file_size
+        with Phase(f"{role} modelDescription parse", k):
+            md = fmu_module.read_model_info(paths[role])
+        print(f"    {paths[role].name}: {paths[role].stat().st_size / 1e6:.1f} MB, "
+              f"modelDescription.xml {xml / 1e6:.1f} MB, {len(md.variables)} variables")
+    with Phase("contract check (both)", k):
+        check_units(paths, cache=None)
+    spec = case_spec()
+    text = CASE.read_text()
+    if operator == "dense":
+        text = text.replace('operator = "fast", ', "")
+    text = text.replace("end = 2.0e-3", f"end = {steps * spec['coupling']['dt']!r}")
+    text = text.replace("every = 20", "every = 5")
+    tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
+    timing = {"monitor": 0.0}
+    check = DivergenceMonitor.check
+
+    def timed(self, *a, **kw):
+        tic = time.perf_counter()
+        try:
+            return check(self, *a, **kw)
+        finally:
+            timing["monitor"] += time.perf_counter() - tic
+
+    DivergenceMonitor.check = timed
+    try:
+        (tmp / "case.toml").write_text(text)
+        case = load_case(tmp / "case.toml")
+        case.output_dir = tmp / "out"
+        with Phase(f"run {steps} steps (end to end)", k) as ph:
+            summ = run_case(case, cache=cache, paths=paths, plots=False, progress=False)
+        t = summ["timers"]
+        print(f"    status {summ['status']}: {summ['message']}")
+        for key in ("setup", "fluid", "structure", "mapping", "exchange", "output"):
+            per = "" if key == "setup" else f"  ({t[key] / steps * 1e3:8.2f} ms per step)"
+            print(f"    {key:<10} {t[key]:9.3f} s{per}")
+        print(f"    monitor    {timing['monitor']:9.3f} s  ({timing['monitor'] / steps * 1e3:8.2f} ms per step)")
+        loop = sum(t[key] for key in ("fluid", "structure", "mapping", "exchange", "output"))
+        post = summ["wall_time"] - t["setup"] - loop - timing["monitor"]
+        print(f"    rest (writer close, viewer files, probes) {post:.3f} s")
+    finally:
+        DivergenceMonitor.check = check
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def exponents() -> None:
+    """Growth exponent of every phase between the sizes run (cost ~ K^-2e: e per node count)."""
+    by = {}
+    for k, name, wall, cpu in Phase.rows:
+        by.setdefault(name, []).append((k, cpu))
+    lines = []
+    for name, rows in by.items():
+        if len(rows) >= 2 and rows[0][1] > 0 and rows[-1][1] > 0:
+            (k0, c0), (k1, c1) = rows[0], rows[-1]
+            e = np.log(c1 / c0) / np.log((k0 / k1) ** 2)
+            lines.append(f"  {name:<34} cpu {c0:9.3f} -> {c1:9.3f} s: ratio {c1 / c0:7.2f}, "
+                         f"exponent {e:5.2f} in the node count")
+    if lines:
+        print("\ngrowth between the first and last size (CPU time):")
+        print("\n".join(lines))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("what", choices=("inproc", "fmu"))
+    ap.add_argument("--k", type=float, nargs="+", default=[3.17],
+                    help="element-size factors (1 = the shipped case)")
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--operator", choices=("dense", "fast"), default="dense")
+    a = ap.parse_args(argv)
+    for k in a.k:
+        (inproc(k, a.steps) if a.what == "inproc" else fmu(k, a.steps, a.operator))
+    exponents()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
