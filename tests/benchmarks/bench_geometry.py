@@ -2,15 +2,18 @@
 
 Run: python tests/benchmarks/bench_geometry.py
 Prints area / enclosed-volume errors and observed orders for the sphere generators and
-the capped cylinder, node-normal errors, cell quality, and generation/derived-array timings.
+the capped cylinder, node-normal errors, cell quality, and generation/derived-array timings,
+and the hull case's meshes (orchestrator/cases/hull_demo.toml: 201,136 and 49,434 nodes):
+generation, every mesh check a run makes, the derived arrays (CPU time beside wall time).
 """
 
 import time
 
 import numpy as np
 
-from fmus.geometry.checks import check_closed_oriented
-from fmus.geometry.generators import capped_cylinder, cube_sphere, icosphere
+from fmus.geometry.checks import (check_closed, check_closed_oriented, check_manifold,
+                                  check_oriented, check_outward)
+from fmus.geometry.generators import capped_cylinder, cube_sphere, hull, hull_profile, icosphere
 
 
 def quality(m):
@@ -77,6 +80,34 @@ def main():
         t3 = time.perf_counter()
         print(f"capped_cylinder {m.n_cells:6d} cells: generate+check {t1 - t0:.3f}, "
               f"check_closed_oriented {t2 - t1:.3f}, all derived arrays {t3 - t2:.3f}")
+
+    hull_timings()
+
+
+def hull_timings():
+    """The hull case's two meshes: generation and the checks (CPU s; wall s in brackets)."""
+    def timed(fn):
+        w, c = time.perf_counter(), time.process_time()
+        out = fn()
+        return out, time.process_time() - c, time.perf_counter() - w
+
+    _rho, V, A = hull_profile(60.0, 3.5, bow_length=7.0, stern_length=10.5)
+    print("\nhull_demo meshes (60 m hull, radius 3.5 m), CPU s [wall s]")
+    for h in (0.0825, 0.165):
+        m, c0, w0 = timed(lambda: hull(60.0, 3.5, h, bow_length=7.0, stern_length=10.5))
+        row = [f"h={h:<7} {m.n_points:7d} nodes: generate (with its closed/oriented check) {c0:.2f} [{w0:.2f}]"]
+        for name, fn in (("check_manifold", check_manifold), ("check_oriented", check_oriented),
+                         ("check_closed", check_closed), ("check_outward", check_outward),
+                         ("check_closed_oriented", check_closed_oriented)):
+            _, c, w = timed(lambda: fn(m))
+            row.append(f"{name} {c:.2f} [{w:.2f}]")
+        _, c, w = timed(lambda: (m.cell_areas(), m.cell_centroids(), m.cell_normals(),
+                                 m.node_areas(), m.node_normals(), m.edges()))
+        row.append(f"derived arrays {c:.2f} [{w:.2f}]")
+        print(",\n    ".join(row))
+        print(f"    area rel err {(m.total_area() - A) / A:.3e}, volume {(m.signed_volume() - V) / V:.3e}, "
+              f"edges {m.edge_lengths().min() / h:.3f}..{m.edge_lengths().max() / h:.3f} h, "
+              f"aspect ratio max {m.cell_aspect_ratios().max():.3f}")
 
 
 if __name__ == "__main__":

@@ -176,7 +176,7 @@ def fmu(k: float, steps: int, operator: str) -> None:
     if operator == "dense":
         text = text.replace('operator = "fast", ', "")
     text = text.replace("end = 2.0e-3", f"end = {steps * spec['coupling']['dt']!r}")
-    text = text.replace("every = 20", "every = 5")
+    text = text.replace("every = 10\n", "every = 5\n")
     tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
     timing = {"monitor": 0.0}
     check = DivergenceMonitor.check

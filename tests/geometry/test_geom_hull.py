@@ -108,7 +108,7 @@ def test_shipped_hull_case_parses_and_its_meshes_generate_at_reduced_size():
     case = load_case(shipped_cases()["hull_demo"])
     assert case.structure.unit == "sph_shell" and case.fluid.unit == "daa_fluid"
     assert case.structure.mesh["generator"] == case.fluid.mesh["generator"] == "hull"
-    assert case.n_steps == 1000 and case.every == 20
+    assert case.n_steps == 500 and case.every == 10
     k = 4.0          # element sizes x4: ~16 times fewer nodes (full size: 201,136 and 49,434)
     meshes = {}
     for spec in (case.structure, case.fluid):
