@@ -18,7 +18,9 @@ benchmark).
 
 ``fmu`` builds the case's two FMUs at size K (FMU size, modelDescription.xml size and variable
 count), parses and checks them, and runs N communication steps through the master (the run's
-own timers: set-up, fluid, structure, mapping, exchange, output, plus the divergence monitor).
+own timers: set-up, fluid, structure, mapping, exchange, output, plus the divergence monitor),
+twice: the first run compiles the shell's kernels and assembles the fluid operator (both cached
+for later runs), the second is timed phase by phase.
 With ``--operator fast`` the fluid gets ``operator = "fast"`` (refused while daa_fluid has no
 such parameter). The sizes ratio between two K's gives the growth exponent of every phase.
 """
@@ -177,6 +179,7 @@ def fmu(k: float, steps: int, operator: str) -> None:
         text = text.replace('operator = "fast", ', "")
     text = text.replace("end = 2.0e-3", f"end = {steps * spec['coupling']['dt']!r}")
     text = text.replace("every = 10\n", "every = 5\n")
+    text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
     tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
     timing = {"monitor": 0.0}
     check = DivergenceMonitor.check
@@ -193,6 +196,11 @@ def fmu(k: float, steps: int, operator: str) -> None:
         (tmp / "case.toml").write_text(text)
         case = load_case(tmp / "case.toml")
         case.output_dir = tmp / "out"
+        # a first run compiles the shell's kernels into the FMU's unpacked folder and stores the
+        # fluid's operator in $UNDEX_CACHE/bem: once per FMU (per mesh) on a machine
+        with Phase(f"first run {steps} steps (compiles, assembles)", k):
+            run_case(case, cache=cache, paths=paths, plots=False, progress=False)
+        timing["monitor"] = 0.0
         with Phase(f"run {steps} steps (end to end)", k) as ph:
             summ = run_case(case, cache=cache, paths=paths, plots=False, progress=False)
         t = summ["timers"]
@@ -204,6 +212,7 @@ def fmu(k: float, steps: int, operator: str) -> None:
         loop = sum(t[key] for key in ("fluid", "structure", "mapping", "exchange", "output"))
         post = summ["wall_time"] - t["setup"] - loop - timing["monitor"]
         print(f"    rest (writer close, viewer files, probes) {post:.3f} s")
+        print(f"    (these are wall times; the run took {ph.cpu:.1f} s CPU in {ph.wall:.1f} s wall)")
     finally:
         DivergenceMonitor.check = check
         shutil.rmtree(tmp, ignore_errors=True)
