@@ -274,6 +274,17 @@ def _assemble(parts, radius, length, axis, center, name, closed):
     return _finish(p @ R.T + _vec3(center, "center"), np.concatenate(cells), name, closed)
 
 
+def _quarter_count(r: float, h: float, n_circ) -> int:
+    """N, a quarter of the quads around a body of revolution of radius r (m): n_circ / 4 (a
+    multiple of 4 required), or max(1, round(π r / (2h))) for the element size h (m)."""
+    if n_circ is None:
+        return max(1, int(round(0.5 * np.pi * r / h)))
+    n_circ = _count(n_circ, "n_circ", minimum=4)
+    if n_circ % 4:
+        raise ValueError(f"n_circ: expected a multiple of 4, got {n_circ}")
+    return n_circ // 4
+
+
 def capped_cylinder(length, radius, element_size, *, axis=(1.0, 0.0, 0.0),
                     center=(0.0, 0.0, 0.0), n_circ: int | None = None,
                     name: str = "capped_cylinder") -> SurfaceMesh:
@@ -301,13 +312,7 @@ def capped_cylinder(length, radius, element_size, *, axis=(1.0, 0.0, 0.0),
     L = _positive(length, "length")
     r = _positive(radius, "radius")
     h = _positive(element_size, "element_size")
-    if n_circ is None:
-        n = max(1, int(round(0.5 * np.pi * r / h)))
-    else:
-        n_circ = _count(n_circ, "n_circ", minimum=4)
-        if n_circ % 4:
-            raise ValueError(f"n_circ: expected a multiple of 4, got {n_circ}")
-        n = n_circ // 4
+    n = _quarter_count(r, h, n_circ)
     n_ax = max(1, int(round(L / h)))
     cap_p, cap_c, phi, _ = _polar_cap(n, "sphere")
     top = r * cap_p + [0.0, 0.0, 0.5 * L]
@@ -474,13 +479,7 @@ def hull(length, radius, element_size, *, bow_length=None, stern_length=None,
     """
     L, r, a_b, a_s = _hull_lengths(length, radius, bow_length, stern_length)
     h = _positive(element_size, "element_size")
-    if n_circ is None:
-        n = max(1, int(round(0.5 * np.pi * r / h)))
-    else:
-        n_circ = _count(n_circ, "n_circ", minimum=4)
-        if n_circ % 4:
-            raise ValueError(f"n_circ: expected a multiple of 4, got {n_circ}")
-        n = n_circ // 4
+    n = _quarter_count(r, h, n_circ)
     z_bow, z_stern = -0.5 * L + a_b, 0.5 * L - a_s          # ends of the mid-body
     n_ax = max(1, int(round((z_stern - z_bow) / h)))
     stern_p, stern_c, phi = _elliptic_cap(n, a_s / r)
