@@ -196,6 +196,14 @@ def fmu(k: float, steps: int, operator: str) -> None:
         (tmp / "case.toml").write_text(text)
         case = load_case(tmp / "case.toml")
         case.output_dir = tmp / "out"
+        if operator == "fast":
+            from orchestrator.run import check_parameters
+            from orchestrator.case import CaseError
+            try:
+                check_parameters(paths["fluid"], "fluid", case.fluid.parameters, "hull_demo [fluid]")
+            except CaseError as exc:
+                print(f"    operator = \"fast\" refused: {exc}")
+                return
         # a first run compiles the shell's kernels into the FMU's unpacked folder and stores the
         # fluid's operator in $UNDEX_CACHE/bem: once per FMU (per mesh) on a machine
         with Phase(f"first run {steps} steps (compiles, assembles)", k):
