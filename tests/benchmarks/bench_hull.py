@@ -3,6 +3,7 @@
 Run from the repository root:
     python tests/benchmarks/bench_hull.py inproc [--k K ...] [--steps N]
     python tests/benchmarks/bench_hull.py fmu [--k K ...] [--steps N] [--operator dense|fast]
+    python tests/benchmarks/bench_hull.py mdparse [--k K] [--points N]
 
 The meshes are the shipped ``hull_demo`` case's with both element sizes multiplied by K (K = 1:
 the full 201,136 particles / 49,434 panels; K = 3.17: ~20,000 / ~5,000). Every phase prints its
@@ -23,12 +24,20 @@ twice: the first run compiles the shell's kernels and assembles the fluid operat
 for later runs), the second is timed phase by phase.
 With ``--operator fast`` the fluid gets ``operator = "fast"`` (refused while daa_fluid has no
 such parameter). The sizes ratio between two K's gives the growth exponent of every phase.
+
+``mdparse`` writes the shell FMU's model description for N points (default the full case's
+201,136) after the layout of the one built at size K (same fields, attributes and order; names,
+value references and output indices for N points; an archive holding only that file) and times
+the master's parse (``read_model_info``) and the contract check on it, each in a fresh process
+(peak memory of its own); ``$UNDEX_MAX_MD_BYTES`` is raised to 1 GiB for them.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import resource
+import subprocess
 import shutil
 import sys
 import tempfile
@@ -226,6 +235,84 @@ def fmu(k: float, steps: int, operator: str) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def synthetic_model_description(src, n: int, out) -> tuple[int, int]:
+    """Write ``out`` (an archive with only modelDescription.xml): the structure model description
+    of FMU ``src`` rewritten for ``n`` points. Returns (bytes, variables)."""
+    with zipfile.ZipFile(src) as z:
+        x = z.read("modelDescription.xml").decode()
+    i = x.index("<ModelVariables>") + len("<ModelVariables>")
+    j = x.index("</ModelVariables>")
+    from interface.contract import STRUCTURE
+
+    per_item = {f.name: f.shape for f in STRUCTURE.fields if f.per_item}
+    field_re = re.compile(r"^(\w+)\[")
+    seen, parts, outputs, vr = set(), [], [], 0
+    for sv in re.findall(r"<ScalarVariable .*?</ScalarVariable>", x[i:j]):
+        name = re.search(r'name="([^"]+)"', sv).group(1)
+        m = field_re.match(name)
+        f = m.group(1) if m else None
+        if f in per_item:                # a mesh field: written once, for n points
+            if f in seen:
+                continue
+            seen.add(f)
+            names = ([f"{f}[{a},{k}]" for a in range(1, n + 1) for k in (1, 2, 3)]
+                     if per_item[f] == "vector" else [f"{f}[{a}]" for a in range(1, n + 1)])
+        else:
+            names = [name]
+        pre, rest = sv.split('name="', 1)
+        mid, rest = rest.split('"', 1)[1].split('valueReference="', 1)
+        post = rest.split('"', 1)[1]
+        out_var = 'causality="output"' in sv
+        for nm in names:
+            parts.append(f'{pre}name="{nm}"{mid}valueReference="{vr}"{post}')
+            vr += 1
+            if out_var:
+                outputs.append(vr)
+    body = "".join(parts)
+    body = re.sub(r'(name="n_points"[^>]*><Integer start=")\d+', lambda mm: mm.group(1) + str(n), body)
+    xml = (x[:i] + body + "</ModelVariables><ModelStructure><Outputs>"
+           + "".join(f'<Unknown index="{q}" />' for q in outputs)
+           + "</Outputs></ModelStructure></fmiModelDescription>")
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", xml)
+    return len(xml), vr
+
+
+_TIME_PARSE = """
+import resource, sys, time
+from orchestrator.fmu import read_model_info
+from interface.check import check_fmu
+w, c = time.perf_counter(), time.process_time()
+if sys.argv[2] == "read_model_info":
+    what = f"{len(read_model_info(sys.argv[1]).variables)} variables"
+else:
+    what = "conforms" if check_fmu(sys.argv[1], "structure").ok else "violations"
+print(f"  {sys.argv[2]:<34} wall {time.perf_counter() - w:9.3f} s  cpu {time.process_time() - c:9.3f} s  "
+      f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6:6.2f} GB  {what}")
+"""
+
+
+def mdparse(k: float, n: int) -> None:
+    from fmus.build import build_fmu
+    from orchestrator import fmu as fmu_module
+
+    ms, _mf = meshes(k)
+    cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
+    src = build_fmu("sph_shell", ms, cache)
+    tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
+    try:
+        for points in (ms.n_points, n):
+            path = tmp / f"md_{points}.fmu"
+            size, count = synthetic_model_description(src, points, path)
+            print(f"\nshell model description for {points} points: {size / 1e6:.1f} MB, {count} variables")
+            env = dict(os.environ, UNDEX_MAX_MD_BYTES="1G", PYTHONPATH=str(ROOT))
+            for what in ("read_model_info", "check_fmu"):
+                subprocess.run([sys.executable, "-c", _TIME_PARSE, str(path), what], env=env,
+                               check=True, cwd=ROOT)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def exponents() -> None:
     """Growth exponent of every phase between the sizes run (cost ~ K^-2e: e per node count)."""
     by = {}
@@ -245,12 +332,16 @@ def exponents() -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("inproc", "fmu"))
+    ap.add_argument("what", choices=("inproc", "fmu", "mdparse"))
     ap.add_argument("--k", type=float, nargs="+", default=[3.17],
                     help="element-size factors (1 = the shipped case)")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--operator", choices=("dense", "fast"), default="dense")
+    ap.add_argument("--points", type=int, default=201_136, help="mdparse: points of the written one")
     a = ap.parse_args(argv)
+    if a.what == "mdparse":
+        mdparse(a.k[0], a.points)
+        return 0
     for k in a.k:
         (inproc(k, a.steps) if a.what == "inproc" else fmu(k, a.steps, a.operator))
     exponents()
