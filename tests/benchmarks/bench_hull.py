@@ -96,11 +96,10 @@ def meshes(k: float):
         m = dict(spec[role]["mesh"])
         name = m.pop("generator")
         m["element_size"] *= k
-        with Phase(f"{role} mesh + check", k) as ph:
+        with Phase(f"{role} mesh + check", k):
             mesh = getattr(generators, name)(**m)
             check_closed_oriented(mesh)
-        ph_note = f"{mesh.n_points} nodes, {mesh.n_cells} cells"
-        print(f"    {role}: {ph_note}")
+        print(f"    {role}: {mesh.n_points} nodes, {mesh.n_cells} cells")
         out.append(mesh)
     return out
 
