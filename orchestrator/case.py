@@ -31,6 +31,8 @@ from pathlib import Path
 
 from fmus.geometry.generators import CASE_GENERATORS
 
+from .errors import CaseError  # noqa: F401  (raised here; importers take it from case as before)
+
 OURS = {"structure": ("rigid_body", "sph_shell"), "fluid": ("plane_wave", "daa_fluid")}
 #: keys of a unit's build-time ``config`` table, per unit of ours
 CONFIG_KEYS = {"sph_shell": ("supports", "describe_variables"),
@@ -39,10 +41,6 @@ CONFIG_KEYS = {"sph_shell": ("supports", "describe_variables"),
 #: most communication steps a case may ask for: 1e9 steps of even 10 us each (two FMI calls and a
 #: mapping on a tiny mesh) are 3 hours; beyond it a case is a typo (a dt off by orders of magnitude)
 MAX_STEPS = 10**9
-
-
-class CaseError(ValueError):
-    """An invalid case file; the message names the file, the key and what was expected."""
 
 
 #: parameters whose value must be > 0 (or >= 0) wherever they appear (name -> strict).
@@ -398,7 +396,7 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
                    check=lambda v: None if v in ("explicit", "implicit") else
                    f"expected 'explicit' or 'implicit', got {v!r}")
     implicit = c.get("implicit", dict, {})
-    from .implicit import ImplicitOptions
+    from .coupling.implicit import ImplicitOptions
     try:
         ImplicitOptions.from_case(implicit, f"{path}: [coupling.implicit]")
     except (TypeError, ValueError, OverflowError) as exc:

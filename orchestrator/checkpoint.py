@@ -161,7 +161,7 @@ class Checkpointer:
         fresh run). Call after ``master.setup`` (the same setup as the checkpointed run's)."""
         if self.resume is None:
             return 0
-        for unit in (master.s, master.f):
+        for unit in (master.structure, master.fluid):
             unit.restore_serialized_state(self.resume.states[unit.role.name])
         try:
             master.set_state(self.resume.master)
@@ -179,7 +179,7 @@ class Checkpointer:
         try:
             with h5py.File(tmp, "w") as f:
                 f.attrs.update(version=VERSION, step=step, t=master.t, rows=writer.n, every=self.every)
-                for unit in (master.s, master.f):
+                for unit in (master.structure, master.fluid):
                     ds = f.create_dataset(f"fmu/{unit.role.name}", data=_blob(unit.serialized_state()))
                     ds.attrs.update(self._units[unit.role.name])
                 f["master"] = _blob(pickle.dumps(master.get_state(), protocol=pickle.HIGHEST_PROTOCOL))

@@ -154,8 +154,8 @@ def _main(argv=None) -> int:
     from .case import CaseError
     from .checkpoint import CheckpointError
     from .fmu import UnitError, UnitInputError
-    from .implicit import CouplingError
-    from .run import ContractError, StabilityError
+    from .errors import CouplingError, StabilityError
+    from .run import ContractError
 
     try:
         if args.cmd == "check":

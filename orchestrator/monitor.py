@@ -45,7 +45,7 @@ class DivergenceMonitor:
     def __init__(self, master, *, energy_factor: float = 10.0):
         if not (math.isfinite(energy_factor) and energy_factor > 0):
             raise ValueError(f"energy_factor: expected a finite number > 0, got {energy_factor!r}")
-        s, f = master.s, master.f
+        s, f = master.structure, master.fluid
         self.factor = float(energy_factor)
         self.scalars = [(s, "structure", e) for e in ENERGY_S if s.has(e)] + \
                        [(f, "fluid", e) for e in ENERGY_F if f.has(e)]
@@ -65,7 +65,7 @@ class DivergenceMonitor:
             self._q_prev = self._incident_power(master)
 
     def _incident_power(self, master) -> float:
-        p = master.f.get("p_inc")
+        p = master.fluid.get("p_inc")
         return float(np.dot(master.Af, p * p))
 
     def get_state(self) -> dict:
@@ -91,10 +91,10 @@ class DivergenceMonitor:
     def check(self, master, step: int, dt: float) -> None:
         """Raise DivergenceError if the state after communication step ``step`` is bad."""
         where = f"at step {step} (t = {master.t:.9g} s)"
-        first, second = ((master.f, master.s) if master.order == "fluid_first"
-                         or master.implicit is not None else (master.s, master.f))
+        first, second = ((master.fluid, master.structure) if master.scheme.fluid_first
+                         else (master.structure, master.fluid))
         # blame the unit that stepped first if its outputs are bad (its inputs were finite)
-        fields = {master.f: (("p", master.p_f),), master.s: (("u", master.u_s), ("v", master.v_s))}
+        fields = {master.fluid: (("p", master.p_f),), master.structure: (("u", master.u_s), ("v", master.v_s))}
         for unit in (first, second):
             for name, a in fields[unit]:
                 if not np.all(np.isfinite(a)):
@@ -103,7 +103,7 @@ class DivergenceMonitor:
                                           f"{where}, first at point/element {k}")
         for key, value in self.read().items():
             if not math.isfinite(value):
-                unit = master.s if key.startswith("structure/") else master.f
+                unit = master.structure if key.startswith("structure/") else master.fluid
                 raise DivergenceError(f"{unit.label}: output {key.split('/')[1]} is not finite "
                                       f"({value}) {where}")
         if not math.isfinite(master.work_interface):
@@ -124,7 +124,7 @@ class DivergenceMonitor:
             self.max_ratio = max(self.max_ratio, stored / bound)
         if stored > self.factor * bound and stored > 0.0:
             raise DivergenceError(
-                f"{master.s.label}: diverged {where}: its energy E_kin + E_int + E_plastic = "
+                f"{master.structure.label}: diverged {where}: its energy E_kin + E_int + E_plastic = "
                 f"{stored:.4g} J exceeds {self.factor:g} x {what} ({bound:.4g} J); the coupling "
                 "is probably beyond its stability limit (reduce [coupling] dt or use "
                 "scheme = \"implicit\")")

@@ -19,6 +19,7 @@ from interface.check import check_fmu
 from .case import Case, CaseError, check_folder
 from . import fmu as fmu_module
 from .fmu import Unit, UnitError, default_cache, file_digest
+from .coupling.explicit import explicit_stability
 from .master import Master
 from .monitor import DivergenceError, DivergenceMonitor
 
@@ -214,7 +215,7 @@ def nearest_index(x, point, rtol=1e-9) -> int:
 def _probes(case: Case, master: Master) -> list[Probe]:
     out = []
     for p in case.probes:
-        unit = master.s if p.unit == "structure" else master.f
+        unit = master.structure if p.unit == "structure" else master.fluid
         if not unit.has(p.field):
             raise CaseError(f"{case.path}: probe {p.name!r}: the {p.unit} FMU has no field "
                             f"{p.field!r} (it has: {', '.join(sorted(unit.fields))})")
@@ -242,7 +243,7 @@ def _probe_unit(p) -> str:
 
 
 def _probe_value(pr: Probe, master: Master) -> float:
-    unit = master.s if pr.side == "structure" else master.f
+    unit = master.structure if pr.side == "structure" else master.fluid
     a = unit.fields[pr.field][pr.index]
     if pr.direction is not None:
         return float(a @ pr.direction)
@@ -274,7 +275,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
     pf = fmi_parameters(f, case.fluid.parameters, f"{case.path}: [fluid.parameters]")
     implicit = None
     if case.scheme == "implicit":
-        from .implicit import ImplicitCoupling, ImplicitOptions
+        from .coupling.implicit import ImplicitCoupling, ImplicitOptions
         implicit = ImplicitCoupling(ImplicitOptions.from_case(case.implicit))
     master = Master(s, f, loads=case.loads, support=case.support,
                     normal_cos_min=case.normal_cos_min, order=case.order, implicit=implicit)
@@ -431,42 +432,6 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
     return summary
 
 
-class StabilityError(ValueError):
-    """The explicit coupling is beyond its stability limit for this case."""
-
-
-def explicit_stability(case: Case, master: Master) -> dict:
-    """Estimate of the explicit-staggering limit from the units' exposed parameters.
-
-    The velocity-form fluids feed back the radiation dashpot rho*c*v with a one-step lag; on a
-    structure of mass per area m that is stable only for a = rho*c*dt/m < 2 (docs/coupling.md §3;
-    the Taylor-plate amplification factor is |1 - a| for the lagged dashpot). Refuses (explicit,
-    a >= 2) or warns (a >= 1), suggesting implicit coupling.
-    """
-    s, f = master.s, master.f
-    info = {"dashpot_number": None}
-    if not (s.has("m_area") and f.has("rho") and f.has("c")):
-        missing = [n for u, n in ((s, "m_area"), (f, "rho"), (f, "c")) if not u.has(n)]
-        info["note"] = f"not estimated: the FMUs do not expose {', '.join(missing)}"
-        return info
-    m = float(np.min(s.get("m_area")))
-    rc = float(f.get("rho")[0] * f.get("c")[0])
-    a = rc * case.dt / m if m > 0 else float("inf")
-    info.update(dashpot_number=a, m_area_min=m, impedance=rc, dt_limit=2 * m / rc if rc else None)
-    if case.scheme == "explicit" and case.check_stability:
-        if a >= 2:
-            raise StabilityError(
-                f"{case.path}: [coupling] dt: explicit staggering is unstable here: "
-                f"rho*c*dt/m = {a:.3g} >= 2 (rho*c = {rc:.4g} Pa s/m, lightest structure "
-                f"m = {m:.4g} kg/m2); use dt < {2 * m / rc:.3g} s, or coupling.scheme = \"implicit\" "
-                "(or check_stability = false to run anyway)")
-        if a >= 1:
-            print(f"warning: {case.path}: explicit coupling near its stability limit "
-                  f"(rho*c*dt/m = {a:.3g}, limit 2); consider coupling.scheme = \"implicit\"",
-                  file=sys.stderr)
-    return info
-
-
 def _baked_mesh(unit: Unit):
     """(points, cells) of the mesh baked into one of our FMUs (None for other FMUs)."""
     import io
@@ -493,7 +458,7 @@ def _summary(case, master, status, message, steps, t_wall, t_build, h5):
             "timers": master.timers.as_dict(), "work_interface": master.work_interface,
             "channels": {role: {k: unit.channel(k) for k in sorted(unit.fields)
                                 if contract_module.packable(unit.role.field(k))}
-                         for role, unit in (("structure", master.s), ("fluid", master.f))}}
+                         for role, unit in (("structure", master.structure), ("fluid", master.fluid))}}
     if master.implicit is not None and master.implicit.iterations:
         it = np.array(master.implicit.iterations)
         summ["iterations"] = {"accelerator": master.implicit.options.accelerator,

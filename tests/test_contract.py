@@ -193,7 +193,7 @@ def test_fluid_may_take_vectors_or_normal_components(ours, tmp_path):
     assert check_fmu(mixed, "fluid").ok
     m = Master(Unit(ours["structure"], "structure", name="s"), Unit(mixed, "fluid", name="f"))
     m.setup({"surface_density": 20.0}, {"P0": 1e6, "theta": 1e-4}, 0.0)
-    assert m._send_normal == {"u": True, "v": False}
+    assert m.motion_map.send_normal == {"u": True, "v": False}
     ps = []
     for _ in range(50):
         m.step(2e-6)
@@ -291,7 +291,7 @@ def test_master_gives_the_same_result_by_every_channel(ours):
         m = Master(Unit(ours["structure"], "structure", name="s", channels=channels),
                    Unit(ours["fluid"], "fluid", name="f", channels=channels), loads="conservative")
         m.setup({"surface_density": 20.0}, {"P0": 1e6, "theta": 1e-4}, 0.0)
-        assert m.s.channel("f") == m.s.channel("u") == m.f.channel("vn") == m.f.channel("p") == channels
+        assert m.structure.channel("f") == m.structure.channel("u") == m.fluid.channel("vn") == m.fluid.channel("p") == channels
         hist = []
         for _ in range(30):
             m.step(2e-6)

@@ -1,0 +1,169 @@
+"""Data exchange between the units: the load map (fluid pressure -> structure loads) and the motion
+map (structure motion -> the fluid's motion inputs), each with its preallocated buffers.
+
+Per direction and step one FMI call per field, or one for all of a unit's fields with memory
+channels (contract 1.3). Frames: global Cartesian; normals point out of the structure into the fluid,
+a positive pressure pushes against them (docs/conventions.md).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..fmu import UnitError
+
+
+class LoadMap:
+    """Fluid element pressure p_f (Pa) -> structure loads: the mapped pressure p_s (Pa, consistent,
+    when the structure takes ``p``), or nodal forces f_s (N: conservative, or the consistent pressure
+    times -A n when it does not). ``load_force`` (N) is the total load applied on the structure."""
+
+    def __init__(self, structure, fluid, maps, loads, As, ns, timers):
+        self.structure, self.fluid, self.maps, self.loads, self.timers = structure, fluid, maps, loads, timers
+        self.use_pressure = loads == "consistent" and structure.has("p")
+        self.p_s = np.zeros(structure.n)
+        self.f_s = np.zeros((structure.n, 3))
+        self._g_s = -(As[:, None] * ns)        # structure force per unit pressure, m2
+        self.p_f = None
+        self.load_force = None
+
+    def transfer(self) -> None:
+        """Read the fluid's pressure, map it, set the structure's load input."""
+        tic = time.perf_counter()
+        self.p_f = self.fluid.get("p")
+        t1 = time.perf_counter()
+        if self.use_pressure:
+            self.maps.pressure_to_structure(self.p_f, out=self.p_s)
+            self.load_force = self._g_s.T @ self.p_s
+        elif self.loads == "conservative":
+            self.maps.forces_to_structure(self.p_f, out=self.f_s)
+            self.load_force = self.f_s.sum(axis=0)
+        else:  # consistent pressure applied as fixed-direction forces
+            self.maps.pressure_to_structure(self.p_f, out=self.p_s)
+            np.multiply(self._g_s, self.p_s[:, None], out=self.f_s)
+            self.load_force = self.f_s.sum(axis=0)
+        t2 = time.perf_counter()
+        if self.use_pressure:
+            self.structure.set("p", self.p_s)
+        else:
+            self.structure.set("f", self.f_s)
+        t3 = time.perf_counter()
+        self.timers.exchange += (t1 - tic) + (t3 - t2)
+        self.timers.mapping += t2 - t1
+
+
+class MotionMap:
+    """Structure displacement u_s (m) and velocity v_s (m/s) at the structure points -> the fluid's
+    motion inputs at its element centroids.
+
+    Per motion quantity the fluid gets the normal component (``un``/``vn``, n = the elements' outward
+    normals) or the vector (``u``/``v``), whichever it has; ``mode`` "auto" prefers the normal one (a
+    third of the values), "normal"/"vector" insist. With ``fused`` and normal inputs the map goes
+    straight to (un, vn) by one sparse product (the vector motion at the elements is never formed);
+    the implicit scheme iterates on the vectors, so it builds the map unfused.
+
+    Two motions are held: the *current* one (what the fluid has been sent) and the *new* one (just
+    read from the structure); :meth:`accept` makes the new one current. ``send`` sends the current one,
+    optionally modified by a predictor (the fluid then sees a motion other than the current one)."""
+
+    def __init__(self, structure, fluid, maps, nf, mode, timers, *, fused=True):
+        if mode not in ("auto", "normal", "vector"):
+            raise ValueError(f"fluid_motion: expected 'auto', 'normal' or 'vector', got {mode!r}")
+        self.structure, self.fluid, self.maps, self.nf, self.timers = structure, fluid, maps, nf, timers
+        self.send_normal = {}
+        for vec, nrm in (("u", "un"), ("v", "vn")):
+            has_n, has_v = fluid.has(nrm), fluid.has(vec)
+            if (mode == "normal" and not has_n) or (mode == "vector" and not has_v):
+                want = f"{nrm}[j]" if mode == "normal" else f"{vec}[j,k]"
+                raise UnitError(f"{fluid.label}: fluid_motion = {mode!r} needs the input {want}")
+            if not (has_n or has_v):
+                raise UnitError(f"{fluid.label}: the fluid has neither the motion input {vec}[j,k] nor {nrm}[j]")
+            self.send_normal[vec] = has_n and mode != "vector"
+        self.normal_inputs = all(self.send_normal.values())
+        n = fluid.n
+        self.u_f = np.zeros((n, 3))
+        self.v_f = np.zeros((n, 3))
+        self.u_f_new = np.zeros((n, 3))
+        self.v_f_new = np.zeros((n, 3))
+        self._un_f = np.zeros(n)
+        self._vn_f = np.zeros(n)
+        self.fused = self.normal_inputs and fused
+        if self.fused:
+            self._N_sf = maps.normal_motion_operator(nf)
+            self._uv_s = np.zeros((3 * structure.n, 2))
+            self._uvn_f = np.zeros((n, 2))
+        self.u_s = self.v_s = None
+
+    def read(self) -> None:
+        """Read the structure's motion and map it to the elements (the new motion)."""
+        tic = time.perf_counter()
+        self.u_s, self.v_s = self.structure.get_many(("u", "v"))
+        t1 = time.perf_counter()
+        if self.fused:          # (un, vn) at the elements, into _uvn_f
+            self._uv_s[:, 0] = self.u_s.reshape(-1)
+            self._uv_s[:, 1] = self.v_s.reshape(-1)
+            self._uvn_f[...] = self._N_sf @ self._uv_s
+        else:
+            self.maps.motion(self.u_s, out=self.u_f_new)
+            self.maps.motion(self.v_s, out=self.v_f_new)
+        self.timers.exchange += t1 - tic
+        self.timers.mapping += time.perf_counter() - t1
+
+    def accept(self, *, send=True) -> None:
+        """The new motion becomes the current one, and (``send``) the fluid gets it."""
+        tic = time.perf_counter()
+        if self.fused:
+            self._un_f[...] = self._uvn_f[:, 0]
+            self._vn_f[...] = self._uvn_f[:, 1]
+            if send:
+                self.fluid.set_many({"un": self._un_f, "vn": self._vn_f})
+        else:
+            self.u_f[...] = self.u_f_new
+            self.v_f[...] = self.v_f_new
+            if send:
+                self.send()
+        self.timers.exchange += time.perf_counter() - tic
+
+    def current(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current motion (u, v) at the elements as the map holds it: normal components (m,) when
+        fused, else vectors (m, 3); m, m/s."""
+        return (self._un_f, self._vn_f) if self.fused else (self.u_f, self.v_f)
+
+    def send(self, u=None, v=None) -> None:
+        """Set the fluid's motion inputs from the current motion, or from (u, v) given in the shape of
+        :meth:`current`: normal components un, vn where the fluid has them (the contract lets it take
+        either form), else the vectors."""
+        u = self.current()[0] if u is None else u
+        v = self.current()[1] if v is None else v
+        if self.fused:
+            self.fluid.set_many({"un": u, "vn": v})
+            return
+        values = {}
+        for vec, nrm, x, xn in (("u", "un", u, self._un_f), ("v", "vn", v, self._vn_f)):
+            if self.send_normal[vec]:
+                values[nrm] = np.einsum("jk,jk->j", x, self.nf, out=xn)
+            else:
+                values[vec] = x
+        self.fluid.set_many(values)
+
+    def normal_displacement(self, out=None) -> np.ndarray:
+        """Normal displacement u.nc at the fluid elements (m) of the current motion."""
+        if self.fused:
+            return np.copyto(out, self._un_f) if out is not None else self._un_f.copy()
+        return np.einsum("jk,jk->j", self.u_f, self.nf, out=out)
+
+    # --- the implicit scheme's view: the current / new motion as one vector [u_f, v_f] -------------
+    def vector(self) -> np.ndarray:
+        """Current motion [u_f.ravel(), v_f.ravel()] (m, m/s); unfused maps only."""
+        return np.concatenate([self.u_f.ravel(), self.v_f.ravel()])
+
+    def new_vector(self) -> np.ndarray:
+        """New motion [u_f_new.ravel(), v_f_new.ravel()]; unfused maps only."""
+        return np.concatenate([self.u_f_new.ravel(), self.v_f_new.ravel()])
+
+    def set_vector(self, X) -> None:
+        """Make X = [u_f.ravel(), v_f.ravel()] the current motion (not sent)."""
+        n = self.fluid.n
+        self.u_f[...] = X[:3 * n].reshape(n, 3)
+        self.v_f[...] = X[3 * n:].reshape(n, 3)
