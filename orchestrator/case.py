@@ -86,6 +86,7 @@ class Case:
     normal_cos_min: float = 0.5
     scheme: str = "explicit"
     implicit: dict = field(default_factory=dict)
+    predictor: str = "none"      # explicit structure predictor (orchestrator.coupling.explicit)
     check_stability: bool = True
     channels: str = "memory"     # fastest exchange channel used where an FMU offers it (see fmu.Unit)
     step_timeout: float = 600.0  # s: longest doStep before the unit is abandoned (fmu.UnitTimeout)
@@ -403,6 +404,11 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
         if isinstance(exc, CaseError):
             raise
         raise c.err("implicit", f"{exc}") from None
+    from .coupling.explicit import PREDICTORS
+    predictor = c.get("predictor", str, Case.predictor,
+                      check=lambda v: f"expected one of {', '.join(map(repr, PREDICTORS))}, got {v!r}"
+                      if v not in PREDICTORS else "needs scheme = 'explicit' and order = 'fluid_first'"
+                      if v != "none" and (scheme, order) != ("explicit", "fluid_first") else None)
     check_stability = c.get("check_stability", bool, True)
     from .fmu import CHANNELS
     packed = c.get("packed", bool, True)     # the 1.2 spelling: packed = false is channels = "real"
@@ -466,7 +472,7 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     return Case(path=path, text=text, name=name, description=description, structure=structure,
                 fluid=fluid, dt=float(dt), start=float(start), end=float(end), order=order,
                 loads=loads, support=float(support), normal_cos_min=float(cosmin), scheme=scheme,
-                implicit=implicit, check_stability=check_stability, channels=channels,
+                implicit=implicit, predictor=predictor, check_stability=check_stability, channels=channels,
                 step_timeout=float(step_timeout), probes=probes,
                 output_dir=Path(output_dir) if output_dir else Path(odir), every=every,
                 plots=plots, fields=fields, snapshots=tuple(float(s) for s in snaps))

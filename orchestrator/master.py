@@ -56,9 +56,11 @@ class Master:
     """Couples ``structure`` and ``fluid`` (instances of :class:`Unit`, not yet instantiated)."""
 
     def __init__(self, structure: Unit, fluid: Unit, *, loads="consistent", support=1.5,
-                 normal_cos_min=0.5, order="fluid_first", implicit=None, fluid_motion="auto"):
+                 normal_cos_min=0.5, order="fluid_first", implicit=None, fluid_motion="auto",
+                 predictor="none"):
         """``implicit``: an :class:`orchestrator.coupling.implicit.ImplicitCoupling`, or None
-        (explicit, in ``order``). ``fluid_motion``: how the motion is sent to the fluid: "normal"
+        (explicit, in ``order``, with the structure ``predictor``: "none" or "linear", see
+        :mod:`orchestrator.coupling.explicit`). ``fluid_motion``: how the motion is sent to the fluid: "normal"
         (un, vn), "vector" (u, v) or "auto" (normal components when the fluid has them)."""
         if fluid_motion not in ("auto", "normal", "vector"):
             raise ValueError(f"fluid_motion: expected 'auto', 'normal' or 'vector', got {fluid_motion!r}")
@@ -67,7 +69,10 @@ class Master:
         self.implicit = implicit
         if implicit is not None:
             implicit.check(self)
-        self.scheme = implicit if implicit is not None else SerialExplicit(order)
+        if implicit is not None and predictor != "none":
+            raise ValueError(f"predictor = {predictor!r} is for explicit coupling (the implicit "
+                             "scheme iterates from the motion at t)")
+        self.scheme = implicit if implicit is not None else SerialExplicit(order, predictor)
         self.loads, self.order = loads, order
         self.support, self.normal_cos_min = support, normal_cos_min
         if loads == "conservative" and not structure.has("f"):

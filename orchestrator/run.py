@@ -278,7 +278,8 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
         from .coupling.implicit import ImplicitCoupling, ImplicitOptions
         implicit = ImplicitCoupling(ImplicitOptions.from_case(case.implicit))
     master = Master(s, f, loads=case.loads, support=case.support,
-                    normal_cos_min=case.normal_cos_min, order=case.order, implicit=implicit)
+                    normal_cos_min=case.normal_cos_min, order=case.order, implicit=implicit,
+                    predictor=case.predictor)
     out = Path(case.output_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)

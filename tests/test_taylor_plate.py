@@ -12,6 +12,8 @@ within 0.17 %, a margin of ~3 on the issue's 0.5 % tolerance.
 """
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 import pytest
 
@@ -22,14 +24,21 @@ from orchestrator.run import run_case
 P0, THETA, RHO, C = 1.0e6, 2.0e-4, 1000.0, 1500.0
 
 
+def closed_form(m, *, P0=P0, theta=THETA):
+    """(beta, t*, v*) of the plate of mass per area m (kg/m2) under P0 (Pa) e^{-t/theta}."""
+    beta = RHO * C * theta / m
+    t_star = float(theta * np.log(beta) / (beta - 1))
+    v_star = 2 * P0 / (RHO * C) * beta ** (-1 / (beta - 1))
+    return beta, t_star, v_star
+
+
 def taylor(beta):
     m = RHO * C * THETA / beta
-    t_star = float(THETA * np.log(beta) / (beta - 1))
-    v_star = 2 * P0 / (RHO * C) * beta ** (-1 / (beta - 1))
+    _, t_star, v_star = closed_form(m)
     return m, t_star, v_star
 
 
-def _peak(t, v):
+def peak(t, v):
     """Peak value and time by a parabola through the largest sample and its neighbours."""
     i = int(np.argmax(v))
     y0, y1, y2 = v[i - 1], v[i], v[i + 1]
@@ -39,23 +48,29 @@ def _peak(t, v):
     return y1 - 0.25 * (y0 - y2) * s, t[i] + s * h
 
 
-def run_taylor(write_case, fmu_cache, tmp_path, beta, dt, *, order="fluid_first"):
-    m, t_star, _ = taylor(beta)
-    path = write_case(f"""
+def taylor_case(m, dt, *, P0=P0, theta=THETA, order="fluid_first", predictor="none", end=None,
+                check_stability=True):
+    """Case text: the plate (3 x 3 rigid_body, plane_wave) run to ``end`` (default 3 t*), velocity
+    probe "v"."""
+    _, t_star, _ = closed_form(m, P0=P0, theta=theta)
+    end = 3 * t_star if end is None else end
+    return textwrap.dedent(f"""
         [case]
-        name = "taylor_b{beta}"
+        name = "taylor_m{m:.4g}"
         [structure]
         unit = "rigid_body"
         mesh = {{ generator = "plate", lx = 1.0, ly = 1.0, nx = 3, ny = 3, normal = [-1.0, 0.0, 0.0] }}
         parameters = {{ surface_density = {m!r} }}
         [fluid]
         unit = "plane_wave"
-        parameters = {{ rho = {RHO}, c = {C}, P0 = {P0}, theta = {THETA}, direction = [1.0, 0.0, 0.0] }}
+        parameters = {{ rho = {RHO}, c = {C}, P0 = {P0!r}, theta = {theta!r}, direction = [1.0, 0.0, 0.0] }}
         [coupling]
         dt = {dt!r}
         order = "{order}"
+        predictor = "{predictor}"
+        check_stability = {str(check_stability).lower()}
         [time]
-        end = {3 * t_star!r}
+        end = {end!r}
         [[probes]]
         name = "v"
         field = "v"
@@ -64,7 +79,12 @@ def run_taylor(write_case, fmu_cache, tmp_path, beta, dt, *, order="fluid_first"
         [output]
         plots = false
         fields = false
-        """, name=f"taylor_{beta}_{dt:.3g}.toml")
+        """)
+
+
+def run_taylor(write_case, fmu_cache, tmp_path, beta, dt, *, order="fluid_first"):
+    m, _, _ = taylor(beta)
+    path = write_case(taylor_case(m, dt, order=order), name=f"taylor_{beta}_{dt:.3g}.toml")
     case = load_case(path, output_dir=tmp_path / f"out_{beta}_{dt:.3g}")
     summary = run_case(case, cache=fmu_cache, progress=False)
     assert summary["status"] == "completed"
@@ -81,7 +101,7 @@ def _dt(beta):
 def test_peak_velocity_and_time(write_case, fmu_cache, tmp_path, beta):
     _, t_star, v_star = taylor(beta)
     t, v = run_taylor(write_case, fmu_cache, tmp_path, beta, _dt(beta))
-    v_peak, t_peak = _peak(t, v)
+    v_peak, t_peak = peak(t, v)
     assert abs(v_peak - v_star) / v_star < 0.005
     assert abs(t_peak - t_star) / t_star < 0.005
     # the whole history, not just the peak
@@ -97,7 +117,7 @@ def test_first_order_convergence(write_case, fmu_cache, tmp_path):
     ev, et = [], []
     for k in (125, 250, 500, 1000):
         t, v = run_taylor(write_case, fmu_cache, tmp_path, beta, t_star / k)
-        vp, tp = _peak(t, v)
+        vp, tp = peak(t, v)
         ev.append(abs(vp - v_star) / v_star)
         et.append(abs(tp - t_star) / t_star)
     print("peak velocity errors", ev, "peak time errors", et)
@@ -110,6 +130,6 @@ def test_structure_first_order_also_converges(write_case, fmu_cache, tmp_path):
     beta = 10
     _, t_star, v_star = taylor(beta)
     t, v = run_taylor(write_case, fmu_cache, tmp_path, beta, _dt(beta), order="structure_first")
-    v_peak, t_peak = _peak(t, v)
+    v_peak, t_peak = peak(t, v)
     assert abs(v_peak - v_star) / v_star < 0.005
     assert abs(t_peak - t_star) / t_star < 0.005

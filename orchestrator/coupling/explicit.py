@@ -1,4 +1,5 @@
-"""Explicit serial staggered coupling (the paper's Table 1) and its stability limit.
+"""Explicit serial staggered coupling (the paper's Table 1), its structure predictor and its
+stability limit.
 
 One communication step [t, t+dt], ``order="fluid_first"`` (the paper's):
     (c) fluid.doStep      with the structure motion at t mapped to the fluid elements -> p(t+dt)
@@ -6,7 +7,20 @@ One communication step [t, t+dt], ``order="fluid_first"`` (the paper's):
     (e,f) structure.doStep with the loads at t+dt                                    -> motion(t+dt)
     (g) map the motion to the fluid element centroids (used by the next step)
 ``order="structure_first"``: the structure steps first with the loads at t, then the fluid with the
-motion at t+dt. Stability limit: docs/coupling.md §3.
+motion at t+dt.
+
+``predictor="linear"`` (fluid first only): in (c) the fluid gets, instead of the motion (u_n, v_n) at
+t_n, the motion extrapolated from the last two steps, in the form a fluid that holds its motion input
+over the step (velocity V, displacement U + (tau - t_n) V) needs:
+
+    V = 2 v_n - v_{n-1}                     (v at t_{n+1}, second order: the dashpot rho c V)
+    U = u_n - (dt/2) (v_n - v_{n-1})        (so U + dt/2 V = u_n + dt/2 v_n, U + dt V = the
+                                             Adams-Bashforth displacement u_n + dt (3 v_n - v_{n-1})/2)
+
+The corrector is the structure step itself: the next prediction starts again from the structure's
+actual motion, so the fluid's displacement never drifts from the structure's, and the interface work
+is counted on the actual motion. First step: v_{-1} = v_0 (no prediction). Stability limit:
+docs/coupling.md §3 (a = rho c dt / m < 2 without, < 2/3 with the predictor).
 """
 from __future__ import annotations
 
@@ -18,21 +32,60 @@ import numpy as np
 from ..errors import StabilityError
 
 ORDERS = ("fluid_first", "structure_first")
+#: predictor -> the dashpot number a = rho c dt / m at which the Taylor-plate recursion becomes
+#: unstable, for the more restrictive of the two structure kinds (holding / trapezoidal loads):
+#: none 2 (both), linear 2/3 (holding; trapezoidal 2/sqrt(3)); docs/coupling.md §3
+STABILITY_LIMIT = {"none": 2.0, "linear": 2.0 / 3.0}
+PREDICTORS = tuple(STABILITY_LIMIT)
 
 
 class SerialExplicit:
-    """The staggered step of a :class:`~orchestrator.master.Master`, in ``order``."""
+    """The staggered step of a :class:`~orchestrator.master.Master`, in ``order``, with ``predictor``."""
 
-    def __init__(self, order: str = "fluid_first"):
+    def __init__(self, order: str = "fluid_first", predictor: str = "none"):
         if order not in ORDERS:
             raise ValueError(f"order: expected one of {', '.join(ORDERS)}, got {order!r}")
-        self.order = order
+        if predictor not in PREDICTORS:
+            raise ValueError(f"predictor: expected one of {', '.join(PREDICTORS)}, got {predictor!r}")
+        if predictor != "none" and order != "fluid_first":
+            raise ValueError(f"predictor = {predictor!r} needs order = 'fluid_first' (the structure "
+                             "first already gives the fluid the motion at t + dt)")
+        self.order, self.predictor = order, predictor
         #: True when the structure holds the pressure at t + dt over the step (else the one at t)
         self.fluid_first = order == "fluid_first"
+        self._v_prev = None       # the motion map's velocity at t_{n-1} (predictor)
+        self._U = self._V = None  # the predicted motion sent to the fluid
+
+    def get_state(self) -> dict:
+        """The predictor's memory (velocity at the previous step's start, or None)."""
+        return {"v_prev": None if self._v_prev is None else self._v_prev.copy()}
+
+    def set_state(self, state: dict) -> None:
+        v = state["v_prev"]
+        self._v_prev = None if v is None else v.copy()
+
+    def _send_predicted(self, motion, dt: float) -> None:
+        u, v = motion.current()
+        if self._v_prev is None:
+            self._v_prev = v.copy()
+        if self._V is None:                                 # scratch (not state)
+            self._U, self._V = np.empty_like(u), np.empty_like(v)
+        dv = np.subtract(v, self._v_prev, out=self._V)        # v_n - v_{n-1}
+        np.multiply(dv, -0.5 * dt, out=self._U)
+        self._U += u                                           # U = u_n - dt/2 (v_n - v_{n-1})
+        self._V += v                                           # V = 2 v_n - v_{n-1}
+        np.copyto(self._v_prev, v)
+        motion.send(self._U, self._V)
 
     def step(self, master, dt: float) -> None:
         s, f, t, timers = master.structure, master.fluid, master.t, master.timers
+        motion = master.motion_map
         if self.fluid_first:
+            predict = self.predictor != "none"
+            if predict:
+                tic = time.perf_counter()
+                self._send_predicted(motion, dt)
+                timers.exchange += time.perf_counter() - tic
             tic = time.perf_counter()
             f.do_step(t, dt)
             timers.fluid += time.perf_counter() - tic
@@ -40,14 +93,14 @@ class SerialExplicit:
             tic = time.perf_counter()
             s.do_step(t, dt)
             timers.structure += time.perf_counter() - tic
-            master.motion_map.read()
-            master.motion_map.accept()
+            motion.read()
+            motion.accept(send=not predict)
         else:
             tic = time.perf_counter()
             s.do_step(t, dt)
             timers.structure += time.perf_counter() - tic
-            master.motion_map.read()
-            master.motion_map.accept()
+            motion.read()
+            motion.accept()
             tic = time.perf_counter()
             f.do_step(t, dt)
             timers.fluid += time.perf_counter() - tic
@@ -58,12 +111,15 @@ def explicit_stability(case, master) -> dict:
     """Estimate of the explicit-staggering limit from the units' exposed parameters.
 
     The velocity-form fluids feed back the radiation dashpot rho*c*v with a one-step lag; on a
-    structure of mass per area m that is stable only for a = rho*c*dt/m < 2 (docs/coupling.md §3;
-    the Taylor-plate amplification factor is |1 - a| for the lagged dashpot). Refuses (explicit,
-    a >= 2, StabilityError) or warns (a >= 1), suggesting implicit coupling.
+    structure of mass per area m the Taylor-plate recursion is stable only for a = rho*c*dt/m below
+    ``STABILITY_LIMIT[predictor]`` (2 without predictor, 2/3 with the linear one; docs/coupling.md §3).
+    Refuses (explicit, a >= limit: StabilityError) or warns (a >= limit/2), suggesting implicit
+    coupling.
     """
     s, f = master.structure, master.fluid
-    info = {"dashpot_number": None}
+    predictor = getattr(master.scheme, "predictor", "none")
+    limit = STABILITY_LIMIT[predictor]
+    info = {"dashpot_number": None, "predictor": predictor, "limit": limit}
     if not (s.has("m_area") and f.has("rho") and f.has("c")):
         missing = [n for u, n in ((s, "m_area"), (f, "rho"), (f, "c")) if not u.has(n)]
         info["note"] = f"not estimated: the FMUs do not expose {', '.join(missing)}"
@@ -71,16 +127,17 @@ def explicit_stability(case, master) -> dict:
     m = float(np.min(s.get("m_area")))
     rc = float(f.get("rho")[0] * f.get("c")[0])
     a = rc * case.dt / m if m > 0 else float("inf")
-    info.update(dashpot_number=a, m_area_min=m, impedance=rc, dt_limit=2 * m / rc if rc else None)
+    info.update(dashpot_number=a, m_area_min=m, impedance=rc, dt_limit=limit * m / rc if rc else None)
+    with_p = "" if predictor == "none" else f" with predictor = {predictor!r}"
     if case.scheme == "explicit" and case.check_stability:
-        if a >= 2:
+        if a >= limit:
             raise StabilityError(
-                f"{case.path}: [coupling] dt: explicit staggering is unstable here: "
-                f"rho*c*dt/m = {a:.3g} >= 2 (rho*c = {rc:.4g} Pa s/m, lightest structure "
-                f"m = {m:.4g} kg/m2); use dt < {2 * m / rc:.3g} s, or coupling.scheme = \"implicit\" "
+                f"{case.path}: [coupling] dt: explicit staggering{with_p} is unstable here: "
+                f"rho*c*dt/m = {a:.3g} >= {limit:.3g} (rho*c = {rc:.4g} Pa s/m, lightest structure "
+                f"m = {m:.4g} kg/m2); use dt < {limit * m / rc:.3g} s, or coupling.scheme = \"implicit\" "
                 "(or check_stability = false to run anyway)")
-        if a >= 1:
-            print(f"warning: {case.path}: explicit coupling near its stability limit "
-                  f"(rho*c*dt/m = {a:.3g}, limit 2); consider coupling.scheme = \"implicit\"",
+        if a >= limit / 2:
+            print(f"warning: {case.path}: explicit coupling{with_p} near its stability limit "
+                  f"(rho*c*dt/m = {a:.3g}, limit {limit:.3g}); consider coupling.scheme = \"implicit\"",
                   file=sys.stderr)
     return info

@@ -1,0 +1,66 @@
+"""Benchmark: the order in dt of explicit coupling without and with the structure predictor.
+
+Taylor's air-backed rigid plate (rigid_body + plane_wave FMUs, 3 x 3 plate; the plane-wave fluid is
+exact for it): m = 50 kg/m2, P0 = 2 MPa, theta = 0.3 ms, rho c = 1.5e6 Pa s/m (beta = 9). For
+predictor "none" and "linear" and dt = 8e-7 ... 1e-7 s (halving), prints the relative error of the
+peak velocity v* and of its time t* (the cavitation time, where 2 p_inc - rho c v = 0) against the
+closed form, and the observed order log2(e(2 dt) / e(dt)) between successive steps.
+
+    python tests/benchmarks/bench_coupling_order.py [--dts 8e-7 4e-7 2e-7 1e-7]
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+from test_taylor_plate import closed_form, peak, taylor_case  # noqa: E402
+
+from orchestrator.case import load_case  # noqa: E402
+from orchestrator.results import open_results  # noqa: E402
+from orchestrator.run import run_case  # noqa: E402
+
+M, P0, THETA = 50.0, 2.0e6, 3.0e-4
+
+
+def errors(dt, predictor, cache, tmp):
+    path = Path(tmp) / f"t_{predictor}_{dt:.3g}.toml"
+    path.write_text(taylor_case(M, dt, P0=P0, theta=THETA, predictor=predictor))
+    case = load_case(path, output_dir=Path(tmp) / f"out_{predictor}_{dt:.3g}")
+    summary = run_case(case, cache=cache, progress=False)
+    with open_results(summary["results"]) as f:
+        t, v = f["time"][:], f["probes/v"][:]
+    _, t_star, v_star = closed_form(M, P0=P0, theta=THETA)
+    vp, tp = peak(t, v)
+    return (vp - v_star) / v_star, (tp - t_star) / t_star
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--dts", type=float, nargs="+", default=[8e-7, 4e-7, 2e-7, 1e-7])
+    args = ap.parse_args()
+    cache = os.environ.get("UNDEX_CACHE") or tempfile.mkdtemp()
+    _, t_star, v_star = closed_form(M, P0=P0, theta=THETA)
+    print(f"Taylor plate m = {M} kg/m2, P0 = {P0:.3g} Pa, theta = {THETA:.3g} s: "
+          f"v* = {v_star:.6f} m/s at t* = {t_star * 1e6:.3f} us")
+    with tempfile.TemporaryDirectory() as tmp:
+        for predictor in ("none", "linear"):
+            print(f"predictor = {predictor!r}")
+            print(f"  {'dt (s)':>8} {'a':>7} {'err v*':>10} {'order':>6} {'err t*':>10} {'order':>6}")
+            prev = None
+            for dt in args.dts:
+                ev, et = errors(dt, predictor, cache, tmp)
+                a = 1000.0 * 1500.0 * dt / M
+                rates = ["", ""] if prev is None else [
+                    f"{math.log2(abs(p) / abs(e)):.2f}" if e else "inf" for p, e in zip(prev, (ev, et))]
+                print(f"  {dt:8.1e} {a:7.4f} {ev:10.3e} {rates[0]:>6} {et:10.3e} {rates[1]:>6}")
+                prev = (ev, et)
+
+
+if __name__ == "__main__":
+    main()
