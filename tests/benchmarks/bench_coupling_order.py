@@ -6,7 +6,15 @@ predictor "none" and "linear" and dt = 8e-7 ... 1e-7 s (halving), prints the rel
 peak velocity v* and of its time t* (the cavitation time, where 2 p_inc - rho c v = 0) against the
 closed form, and the observed order log2(e(2 dt) / e(dt)) between successive steps.
 
+With ``--cylinders``: the shipped capped cylinders (paper_5_1_longitudinal, paper_5_2_transverse;
+``--element-size`` 0.05 is the coarse regression mesh, 0.024 the shipped one) run to ``--end`` with
+predictor "none" and "linear" and with implicit coupling (IQN-ILS, the near-exact reference for the
+coupling error); prints each probe's peak |value| and its deviation from the implicit run, the
+largest deviation of each history relative to its peak, and the final mass-weighted (uniform shell:
+area-weighted) rigid displacement of the structure along the wave.
+
     python tests/benchmarks/bench_coupling_order.py [--dts 8e-7 4e-7 2e-7 1e-7]
+    python tests/benchmarks/bench_coupling_order.py --cylinders [--element-size 0.05] [--end 2e-3]
 """
 from __future__ import annotations
 
@@ -40,11 +48,60 @@ def errors(dt, predictor, cache, tmp):
     return (vp - v_star) / v_star, (tp - t_star) / t_star
 
 
+def cylinder(name, variant, cache, tmp, h, end):
+    """Probe histories and the rigid displacement history of one shipped cylinder case."""
+    import numpy as np
+
+    case = load_case(name, output_dir=Path(tmp) / f"{name}_{variant}")
+    if h != case.structure.mesh["element_size"]:     # as tests/regression/cylinder.py
+        case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
+                               "element_size": h}
+    case.end, case.every, case.plots, case.fields = end, 5, False, True
+    if variant == "implicit":
+        case.scheme, case.implicit = "implicit", {"accelerator": "iqn-ils", "reuse": 3}
+    else:
+        case.predictor = variant
+    summary = run_case(case, cache=cache, progress=False)
+    assert summary["status"] == "completed", summary["message"]
+    e = np.asarray(case.fluid.parameters["direction"], dtype=float)
+    with open_results(summary["results"]) as f:
+        probes = {k: f["probes"][k][:] for k in f["probes"] if "p_inc" not in k}
+        area = f["structure/area"][:]
+        x_cm = (f["structure/u"][:] @ e) @ area / area.sum()
+    return probes, x_cm, summary["wall_time"]
+
+
+def cylinders(args, cache):
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("paper_5_1_longitudinal", "paper_5_2_transverse"):
+            runs = {v: cylinder(name, v, cache, tmp, args.element_size, args.end)
+                    for v in ("implicit", "none", "linear")}
+            ref, xref, _ = runs["implicit"]
+            print(f"{name}, element size {args.element_size}, to {args.end:.3g} s "
+                  f"(wall: " + ", ".join(f"{v} {r[2]:.0f} s" for v, r in runs.items()) + ")")
+            for k in ref:
+                pk = abs(ref[k]).max()
+                row = [f"  {k:12s} peak {pk:.5g}"]
+                for v in ("none", "linear"):
+                    p = runs[v][0][k]
+                    row.append(f"{v}: peak {(abs(p).max() - pk) / pk:+.2e}, "
+                               f"history {abs(p - ref[k]).max() / pk:.2e}")
+                print("; ".join(row))
+            print(f"  x_cm(end) implicit {xref[-1]:.6g} m; " + "; ".join(
+                f"{v} {runs[v][1][-1]:.6g} m ({(runs[v][1][-1] - xref[-1]) / abs(xref[-1]):+.2e})"
+                for v in ("none", "linear")))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--dts", type=float, nargs="+", default=[8e-7, 4e-7, 2e-7, 1e-7])
+    ap.add_argument("--cylinders", action="store_true")
+    ap.add_argument("--element-size", type=float, default=0.05)
+    ap.add_argument("--end", type=float, default=2e-3)
     args = ap.parse_args()
     cache = os.environ.get("UNDEX_CACHE") or tempfile.mkdtemp()
+    if args.cylinders:
+        return cylinders(args, cache)
     _, t_star, v_star = closed_form(M, P0=P0, theta=THETA)
     print(f"Taylor plate m = {M} kg/m2, P0 = {P0:.3g} Pa, theta = {THETA:.3g} s: "
           f"v* = {v_star:.6f} m/s at t* = {t_star * 1e6:.3f} us")
