@@ -407,8 +407,8 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     from .coupling.explicit import PREDICTORS
     predictor = c.get("predictor", str, Case.predictor,
                       check=lambda v: f"expected one of {', '.join(map(repr, PREDICTORS))}, got {v!r}"
-                      if v not in PREDICTORS else "needs scheme = 'explicit' and order = 'fluid_first'"
-                      if v != "none" and (scheme, order) != ("explicit", "fluid_first") else None)
+                      if v not in PREDICTORS else "needs scheme = 'explicit'"
+                      if v != "none" and scheme != "explicit" else None)
     check_stability = c.get("check_stability", bool, True)
     from .fmu import CHANNELS
     packed = c.get("packed", bool, True)     # the 1.2 spelling: packed = false is channels = "real"

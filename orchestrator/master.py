@@ -147,9 +147,10 @@ class Master:
         np.copyto(p_old, self.p_f)
         self.scheme.step(self, dt)
         # work of the fluid pressure on the interface, fluid side: the pressure the structure held
-        # over the step (at t+dt when the fluid steps first, at t otherwise) times the displacement
+        # over the step (at t+dt when the fluid steps first, at t otherwise, or the predicted one)
+        # times the displacement
         # increment of the fluid elements — exact for a unit that holds its load over the step
-        p_held = self.p_f if self.scheme.fluid_first else p_old
+        p_held = self.scheme.held_pressure(self.p_f, p_old)
         self.work_interface -= float(np.dot(p_held * self.Af, self.motion_map.normal_displacement() - un_old))
         self.t = t + dt
 

@@ -37,8 +37,8 @@ def _run(write_case, fmu_cache, tmp_path, m, dt, predictor, **kw):
         return f["time"][:], f["probes/v"][:], summary
 
 
-def _errors(write_case, fmu_cache, tmp_path, dt, predictor="linear"):
-    t, v, _ = _run(write_case, fmu_cache, tmp_path, M, dt, predictor, P0=P0, theta=THETA)
+def _errors(write_case, fmu_cache, tmp_path, dt, predictor="linear", order="fluid_first"):
+    t, v, _ = _run(write_case, fmu_cache, tmp_path, M, dt, predictor, P0=P0, theta=THETA, order=order)
     _, t_star, v_star = closed_form(M, P0=P0, theta=THETA)
     vp, tp = peak(t, v)
     return abs(vp - v_star) / v_star, abs(tp - t_star) / t_star
@@ -49,11 +49,12 @@ def test_predictor_meets_the_issue_tolerance_at_2e7(write_case, fmu_cache, tmp_p
     assert ev < 5e-4 and et < 5e-4, (ev, et)          # issue 14.4: 0.05 % (measured 6e-6, 1e-5)
 
 
-def test_predictor_is_second_order(write_case, fmu_cache, tmp_path):
-    e1 = _errors(write_case, fmu_cache, tmp_path, 8e-7)
-    e2 = _errors(write_case, fmu_cache, tmp_path, 4e-7)
+@pytest.mark.parametrize("order", ["fluid_first", "structure_first"])
+def test_predictor_is_second_order(write_case, fmu_cache, tmp_path, order):
+    e1 = _errors(write_case, fmu_cache, tmp_path, 8e-7, order=order)
+    e2 = _errors(write_case, fmu_cache, tmp_path, 4e-7, order=order)
     rates = [math.log2(a / b) for a, b in zip(e1, e2)]
-    assert min(rates) > 1.7, (e1, e2, rates)          # measured 2.01, 1.99; unpredicted 1.0
+    assert min(rates) > 1.7, (e1, e2, rates)          # measured 1.99-2.01; unpredicted 1.0
 
 
 def _char_radius(a):
@@ -103,8 +104,7 @@ def test_guardrail_uses_the_predictor_limit(write_case, fmu_cache, tmp_path):
 
 @pytest.mark.parametrize("extra,msg", [
     ('predictor = "quadratic"', "expected one of 'none', 'linear'"),
-    ('predictor = "linear"\norder = "structure_first"', "needs scheme = 'explicit' and order = 'fluid_first'"),
-    ('predictor = "linear"\nscheme = "implicit"', "needs scheme = 'explicit' and order = 'fluid_first'"),
+    ('predictor = "linear"\nscheme = "implicit"', "needs scheme = 'explicit'"),
 ])
 def test_bad_predictor_is_a_case_error(write_case, extra, msg):
     text = taylor_case(M, 2e-7).replace('order = "fluid_first"\npredictor = "none"\n', "")

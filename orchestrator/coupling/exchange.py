@@ -28,8 +28,18 @@ class LoadMap:
         self.p_f = None
         self.load_force = None
 
-    def transfer(self) -> None:
-        """Read the fluid's pressure, map it, set the structure's load input."""
+    def current(self) -> np.ndarray:
+        """The structure loads last mapped: p_s (n,) Pa or f_s (n, 3) N, whichever the structure takes."""
+        return self.p_s if self.use_pressure else self.f_s
+
+    def send(self, values=None) -> None:
+        """Set the structure's load input to the current loads, or to ``values`` (shape of current)."""
+        tic = time.perf_counter()
+        self.structure.set("p" if self.use_pressure else "f", self.current() if values is None else values)
+        self.timers.exchange += time.perf_counter() - tic
+
+    def transfer(self, *, send=True) -> None:
+        """Read the fluid's pressure, map it, and (``send``) set the structure's load input."""
         tic = time.perf_counter()
         self.p_f = self.fluid.get("p")
         t1 = time.perf_counter()
@@ -44,13 +54,10 @@ class LoadMap:
             np.multiply(self._g_s, self.p_s[:, None], out=self.f_s)
             self.load_force = self.f_s.sum(axis=0)
         t2 = time.perf_counter()
-        if self.use_pressure:
-            self.structure.set("p", self.p_s)
-        else:
-            self.structure.set("f", self.f_s)
-        t3 = time.perf_counter()
-        self.timers.exchange += (t1 - tic) + (t3 - t2)
+        self.timers.exchange += t1 - tic
         self.timers.mapping += t2 - t1
+        if send:
+            self.send()
 
 
 class MotionMap:

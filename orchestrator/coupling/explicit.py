@@ -9,18 +9,22 @@ One communication step [t, t+dt], ``order="fluid_first"`` (the paper's):
 ``order="structure_first"``: the structure steps first with the loads at t, then the fluid with the
 motion at t+dt.
 
-``predictor="linear"`` (fluid first only): in (c) the fluid gets, instead of the motion (u_n, v_n) at
-t_n, the motion extrapolated from the last two steps, in the form a fluid that holds its motion input
-over the step (velocity V, displacement U + (tau - t_n) V) needs:
+``predictor="linear"``: the unit that steps second gets its input from the last two steps instead
+of the lagged value. Fluid first: the fluid gets the structure motion extrapolated, in the form a
+fluid that holds its motion input over the step (velocity V, displacement U + (tau - t_n) V) needs:
 
     V = 2 v_n - v_{n-1}                     (v at t_{n+1}, second order: the dashpot rho c V)
     U = u_n - (dt/2) (v_n - v_{n-1})        (so U + dt/2 V = u_n + dt/2 v_n, U + dt V = the
                                              Adams-Bashforth displacement u_n + dt (3 v_n - v_{n-1})/2)
 
-The corrector is the structure step itself: the next prediction starts again from the structure's
-actual motion, so the fluid's displacement never drifts from the structure's, and the interface work
-is counted on the actual motion. First step: v_{-1} = v_0 (no prediction). Stability limit:
-docs/coupling.md §3 (a = rho c dt / m < 2 without, < 2/3 with the predictor).
+Structure first: the structure gets the loads extrapolated, L = 2 L_n - L_{n-1} (the mapped p_s or
+f_s; the map is linear, so this is the map of 2 p_n - p_{n-1}).
+
+The corrector is the other unit's step: every prediction starts again from the actual last two
+steps, never from a previous prediction, so the fluid's displacement cannot drift from the
+structure's; the interface work is counted on the actual motion with the pressure the structure
+held. First step: the missing step -1 is taken equal to step 0 (no prediction). Stability limit:
+docs/coupling.md §3.1 (a = rho c dt / m < 2 without, < 2/3 with the predictor).
 """
 from __future__ import annotations
 
@@ -47,41 +51,62 @@ class SerialExplicit:
             raise ValueError(f"order: expected one of {', '.join(ORDERS)}, got {order!r}")
         if predictor not in PREDICTORS:
             raise ValueError(f"predictor: expected one of {', '.join(PREDICTORS)}, got {predictor!r}")
-        if predictor != "none" and order != "fluid_first":
-            raise ValueError(f"predictor = {predictor!r} needs order = 'fluid_first' (the structure "
-                             "first already gives the fluid the motion at t + dt)")
         self.order, self.predictor = order, predictor
         #: True when the structure holds the pressure at t + dt over the step (else the one at t)
         self.fluid_first = order == "fluid_first"
-        self._v_prev = None       # the motion map's velocity at t_{n-1} (predictor)
-        self._U = self._V = None  # the predicted motion sent to the fluid
+        # the predictor's memory: step n-1's velocity at the elements (fluid first), or its
+        # structure loads and fluid pressure (structure first); None before the first step
+        self._memory = {"v_prev": None} if self.fluid_first else {"L_prev": None, "p_prev": None}
+        self._U = self._V = None  # scratch: the predicted input
+        self._p_held = None       # structure first: the fluid pressure behind the predicted loads
 
     def get_state(self) -> dict:
-        """The predictor's memory (velocity at the previous step's start, or None)."""
-        return {"v_prev": None if self._v_prev is None else self._v_prev.copy()}
+        """The predictor's memory (copies; None before the first step)."""
+        return {k: None if v is None else v.copy() for k, v in self._memory.items()}
 
     def set_state(self, state: dict) -> None:
-        v = state["v_prev"]
-        self._v_prev = None if v is None else v.copy()
+        self._memory = {k: None if v is None else v.copy() for k, v in state.items()}
+
+    def held_pressure(self, p_new, p_old):
+        """The fluid pressure (Pa) behind the load the structure held over the step just taken: the
+        new one (fluid first), the one at t (structure first), or its extrapolation (predicted)."""
+        if self.fluid_first:
+            return p_new
+        return p_old if self.predictor == "none" else self._p_held
+
+    def _extrapolate(self, x, key):
+        """2 x - x_prev into scratch (x_prev = x on the first step); x becomes x_prev."""
+        prev = self._memory[key]
+        if prev is None:
+            prev = self._memory[key] = x.copy()
+        out = np.subtract(x, prev)
+        out += x
+        np.copyto(prev, x)
+        return out
 
     def _send_predicted(self, motion, dt: float) -> None:
         u, v = motion.current()
-        if self._v_prev is None:
-            self._v_prev = v.copy()
-        if self._V is None:                                 # scratch (not state)
+        if self._memory["v_prev"] is None:
+            self._memory["v_prev"] = v.copy()
+        if self._V is None:
             self._U, self._V = np.empty_like(u), np.empty_like(v)
-        dv = np.subtract(v, self._v_prev, out=self._V)        # v_n - v_{n-1}
+        v_prev = self._memory["v_prev"]
+        dv = np.subtract(v, v_prev, out=self._V)             # v_n - v_{n-1}
         np.multiply(dv, -0.5 * dt, out=self._U)
         self._U += u                                           # U = u_n - dt/2 (v_n - v_{n-1})
         self._V += v                                           # V = 2 v_n - v_{n-1}
-        np.copyto(self._v_prev, v)
+        np.copyto(v_prev, v)
         motion.send(self._U, self._V)
+
+    def _send_predicted_loads(self, master) -> None:
+        self._p_held = self._extrapolate(master.p_f, "p_prev")
+        master.load_map.send(self._extrapolate(master.load_map.current(), "L_prev"))
 
     def step(self, master, dt: float) -> None:
         s, f, t, timers = master.structure, master.fluid, master.t, master.timers
         motion = master.motion_map
+        predict = self.predictor != "none"
         if self.fluid_first:
-            predict = self.predictor != "none"
             if predict:
                 tic = time.perf_counter()
                 self._send_predicted(motion, dt)
@@ -96,6 +121,8 @@ class SerialExplicit:
             motion.read()
             motion.accept(send=not predict)
         else:
+            if predict:
+                self._send_predicted_loads(master)
             tic = time.perf_counter()
             s.do_step(t, dt)
             timers.structure += time.perf_counter() - tic
@@ -104,7 +131,7 @@ class SerialExplicit:
             tic = time.perf_counter()
             f.do_step(t, dt)
             timers.fluid += time.perf_counter() - tic
-            master.load_map.transfer()
+            master.load_map.transfer(send=not predict)
 
 
 def explicit_stability(case, master) -> dict:

@@ -91,6 +91,10 @@ class ImplicitCoupling:
         self.accelerator = make_accelerator(o.accelerator, o.omega, o.reuse)
         self.convergence = RelativeConvergence(o.tol_motion, o.tol_pressure)
 
+    def held_pressure(self, p_new, p_old):
+        """The structure held the converged pressure at t + dt."""
+        return p_new
+
     def get_state(self) -> dict:
         """Copy of what survives from step to step: iterations so far, the accelerator's memory."""
         return {"iterations": copy.copy(self.iterations), "accelerator": self.accelerator.get_state()}

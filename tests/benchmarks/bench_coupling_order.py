@@ -2,7 +2,7 @@
 
 Taylor's air-backed rigid plate (rigid_body + plane_wave FMUs, 3 x 3 plate; the plane-wave fluid is
 exact for it): m = 50 kg/m2, P0 = 2 MPa, theta = 0.3 ms, rho c = 1.5e6 Pa s/m (beta = 9). For
-predictor "none" and "linear" and dt = 8e-7 ... 1e-7 s (halving), prints the relative error of the
+both orders, predictor "none" and "linear", and dt = 8e-7 ... 1e-7 s (halving), prints the relative error of the
 peak velocity v* and of its time t* (the cavitation time, where 2 p_inc - rho c v = 0) against the
 closed form, and the observed order log2(e(2 dt) / e(dt)) between successive steps.
 
@@ -15,6 +15,10 @@ area-weighted) rigid displacement of the structure along the wave.
 
     python tests/benchmarks/bench_coupling_order.py [--dts 8e-7 4e-7 2e-7 1e-7]
     python tests/benchmarks/bench_coupling_order.py --cylinders [--element-size 0.05] [--end 2e-3]
+    python tests/benchmarks/bench_coupling_order.py --cylinder-order [--end 1e-4]
+
+``--cylinder-order``: the coupling error of each probe history (explicit minus implicit at the same
+step, relative to the peak) at dt = 1 us and 0.5 us, and its observed order.
 """
 from __future__ import annotations
 
@@ -36,10 +40,10 @@ from orchestrator.run import run_case  # noqa: E402
 M, P0, THETA = 50.0, 2.0e6, 3.0e-4
 
 
-def errors(dt, predictor, cache, tmp):
-    path = Path(tmp) / f"t_{predictor}_{dt:.3g}.toml"
-    path.write_text(taylor_case(M, dt, P0=P0, theta=THETA, predictor=predictor))
-    case = load_case(path, output_dir=Path(tmp) / f"out_{predictor}_{dt:.3g}")
+def errors(dt, predictor, cache, tmp, order="fluid_first"):
+    path = Path(tmp) / f"t_{order}_{predictor}_{dt:.3g}.toml"
+    path.write_text(taylor_case(M, dt, P0=P0, theta=THETA, predictor=predictor, order=order))
+    case = load_case(path, output_dir=Path(tmp) / f"out_{order}_{predictor}_{dt:.3g}")
     summary = run_case(case, cache=cache, progress=False)
     with open_results(summary["results"]) as f:
         t, v = f["time"][:], f["probes/v"][:]
@@ -48,15 +52,18 @@ def errors(dt, predictor, cache, tmp):
     return (vp - v_star) / v_star, (tp - t_star) / t_star
 
 
-def cylinder(name, variant, cache, tmp, h, end):
+def cylinder(name, variant, cache, tmp, h, end, dt=None):
     """Probe histories and the rigid displacement history of one shipped cylinder case."""
     import numpy as np
 
-    case = load_case(name, output_dir=Path(tmp) / f"{name}_{variant}")
+    case = load_case(name, output_dir=Path(tmp) / f"{name}_{variant}_{dt}")
+    if dt is not None:
+        case.dt = dt
     if h != case.structure.mesh["element_size"]:     # as tests/regression/cylinder.py
         case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
                                "element_size": h}
-    case.end, case.every, case.plots, case.fields = end, 5, False, True
+    case.end, case.plots, case.fields = end, False, True
+    case.every = max(1, int(round(5e-6 / case.dt)))          # every 5 us
     if variant == "implicit":
         case.scheme, case.implicit = "implicit", {"accelerator": "iqn-ils", "reuse": 3}
     else:
@@ -92,26 +99,48 @@ def cylinders(args, cache):
                 for v in ("none", "linear")))
 
 
+def cylinder_order(args, cache):
+    """Coupling error (explicit minus implicit at the same dt) at dt = 1 us and 0.5 us."""
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("paper_5_1_longitudinal", "paper_5_2_transverse"):
+            err = {}
+            for dt in (1e-6, 5e-7):
+                ref = cylinder(name, "implicit", cache, tmp, args.element_size, args.end, dt)[0]
+                for v in ("none", "linear"):
+                    p = cylinder(name, v, cache, tmp, args.element_size, args.end, dt)[0]
+                    err[v, dt] = {k: abs(p[k] - ref[k]).max() / abs(ref[k]).max() for k in ref}
+            print(f"{name}, element size {args.element_size}, to {args.end:.3g} s: coupling error "
+                  "max|explicit - implicit| / peak at dt = 1 us, 0.5 us (observed order)")
+            for k in err["none", 1e-6]:
+                print(f"  {k:12s} " + "; ".join(
+                    f"{v}: {err[v, 1e-6][k]:.2e}, {err[v, 5e-7][k]:.2e} "
+                    f"({math.log2(err[v, 1e-6][k] / err[v, 5e-7][k]):.2f})" for v in ("none", "linear")))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--dts", type=float, nargs="+", default=[8e-7, 4e-7, 2e-7, 1e-7])
     ap.add_argument("--cylinders", action="store_true")
+    ap.add_argument("--cylinder-order", action="store_true")
     ap.add_argument("--element-size", type=float, default=0.05)
     ap.add_argument("--end", type=float, default=2e-3)
     args = ap.parse_args()
     cache = os.environ.get("UNDEX_CACHE") or tempfile.mkdtemp()
     if args.cylinders:
         return cylinders(args, cache)
+    if args.cylinder_order:
+        return cylinder_order(args, cache)
     _, t_star, v_star = closed_form(M, P0=P0, theta=THETA)
     print(f"Taylor plate m = {M} kg/m2, P0 = {P0:.3g} Pa, theta = {THETA:.3g} s: "
           f"v* = {v_star:.6f} m/s at t* = {t_star * 1e6:.3f} us")
     with tempfile.TemporaryDirectory() as tmp:
-        for predictor in ("none", "linear"):
-            print(f"predictor = {predictor!r}")
+        for order, predictor in (("fluid_first", "none"), ("fluid_first", "linear"),
+                                 ("structure_first", "none"), ("structure_first", "linear")):
+            print(f"order = {order!r}, predictor = {predictor!r}")
             print(f"  {'dt (s)':>8} {'a':>7} {'err v*':>10} {'order':>6} {'err t*':>10} {'order':>6}")
             prev = None
             for dt in args.dts:
-                ev, et = errors(dt, predictor, cache, tmp)
+                ev, et = errors(dt, predictor, cache, tmp, order)
                 a = 1000.0 * 1500.0 * dt / M
                 rates = ["", ""] if prev is None else [
                     f"{math.log2(abs(p) / abs(e)):.2f}" if e else "inf" for p, e in zip(prev, (ev, et))]
