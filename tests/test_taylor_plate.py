@@ -4,8 +4,9 @@ Closed form (Taylor 1941; docs/coupling.md §3): m dv/dt = 2 P0 e^{-t/θ} - ρc 
     v(t) = 2 P0 θ / (m (β-1)) (e^{-t/θ} - e^{-βt/θ}),  β = ρcθ/m,
     peak v* = (2 P0/ρc) β^{-1/(β-1)} at t* = θ ln β/(β-1).
 
-The staggered scheme lags the radiation dashpot ρc·v by one communication step, a first-order error
-in dt. Convergence study (``test_first_order_convergence``, β = 10, dt = t*/k): peak-velocity error
+The staggered scheme without predictor lags the radiation dashpot ρc·v by one communication step, a
+first-order error in dt (with ``[coupling] predictor = "linear"`` it is second order:
+tests/test_coupling_predictor.py). Convergence study (``test_first_order_convergence``, β = 10, dt = t*/k): peak-velocity error
 0.36 %, 0.18 %, 0.089 %, 0.044 % and peak-time error 1.40 %, 0.70 %, 0.35 %, 0.17 % for k = 125, 250,
 500, 1000 (rate 1.00). With dt = t*/1000 the peak time — the sensitive one, the peak is flat — is
 within 0.17 %, a margin of ~3 on the issue's 0.5 % tolerance.
