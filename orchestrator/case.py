@@ -31,6 +31,8 @@ from pathlib import Path
 
 from fmus.geometry.generators import CASE_GENERATORS
 
+from .errors import CaseError  # noqa: F401  (raised here; importers take it from case as before)
+
 OURS = {"structure": ("rigid_body", "sph_shell"), "fluid": ("plane_wave", "daa_fluid")}
 #: keys of a unit's build-time ``config`` table, per unit of ours
 CONFIG_KEYS = {"sph_shell": ("supports", "describe_variables"),
@@ -39,10 +41,6 @@ CONFIG_KEYS = {"sph_shell": ("supports", "describe_variables"),
 #: most communication steps a case may ask for: 1e9 steps of even 10 us each (two FMI calls and a
 #: mapping on a tiny mesh) are 3 hours; beyond it a case is a typo (a dt off by orders of magnitude)
 MAX_STEPS = 10**9
-
-
-class CaseError(ValueError):
-    """An invalid case file; the message names the file, the key and what was expected."""
 
 
 #: parameters whose value must be > 0 (or >= 0) wherever they appear (name -> strict).
@@ -88,6 +86,7 @@ class Case:
     normal_cos_min: float = 0.5
     scheme: str = "explicit"
     implicit: dict = field(default_factory=dict)
+    predictor: str = "none"      # explicit structure predictor (orchestrator.coupling.explicit)
     check_stability: bool = True
     channels: str = "memory"     # fastest exchange channel used where an FMU offers it (see fmu.Unit)
     step_timeout: float = 600.0  # s: longest doStep before the unit is abandoned (fmu.UnitTimeout)
@@ -398,13 +397,18 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
                    check=lambda v: None if v in ("explicit", "implicit") else
                    f"expected 'explicit' or 'implicit', got {v!r}")
     implicit = c.get("implicit", dict, {})
-    from .implicit import ImplicitOptions
+    from .coupling.implicit import ImplicitOptions
     try:
         ImplicitOptions.from_case(implicit, f"{path}: [coupling.implicit]")
     except (TypeError, ValueError, OverflowError) as exc:
         if isinstance(exc, CaseError):
             raise
         raise c.err("implicit", f"{exc}") from None
+    from .coupling.explicit import PREDICTORS
+    predictor = c.get("predictor", str, Case.predictor,
+                      check=lambda v: f"expected one of {', '.join(map(repr, PREDICTORS))}, got {v!r}"
+                      if v not in PREDICTORS else "needs scheme = 'explicit'"
+                      if v != "none" and scheme != "explicit" else None)
     check_stability = c.get("check_stability", bool, True)
     from .fmu import CHANNELS
     packed = c.get("packed", bool, True)     # the 1.2 spelling: packed = false is channels = "real"
@@ -468,7 +472,7 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     return Case(path=path, text=text, name=name, description=description, structure=structure,
                 fluid=fluid, dt=float(dt), start=float(start), end=float(end), order=order,
                 loads=loads, support=float(support), normal_cos_min=float(cosmin), scheme=scheme,
-                implicit=implicit, check_stability=check_stability, channels=channels,
+                implicit=implicit, predictor=predictor, check_stability=check_stability, channels=channels,
                 step_timeout=float(step_timeout), probes=probes,
                 output_dir=Path(output_dir) if output_dir else Path(odir), every=every,
                 plots=plots, fields=fields, snapshots=tuple(float(s) for s in snaps))
