@@ -118,14 +118,15 @@ class UnitSlave(Fmi2Slave):
             if f.required or f.name in self.optional_fields:
                 names.append(f)
         reals = [prm for prm in self.parameters if prm.kind == "Real"]
-        size = sum(f.per_item * n if f.per_item else 1 for f in names) + len(reals)
+        size = sum(f.size(n) for f in names) + len(reals)
         self.store = np.zeros(size)
         self._defs = []  # (name, causality, variability, unit, description)
         pos = 0
         for f in names:
-            k = f.per_item * n if f.per_item else 1
+            k = f.size(n)
             view = self.store[pos:pos + k]
-            self.fields[f.name] = view.reshape(n, 3) if f.shape == "vector" else view
+            self.fields[f.name] = (view.reshape(n, 3) if f.shape == "vector" else
+                                   view.reshape(3, 3) if f.shape == "tensor" else view)
             for vname in contract.variable_names(f, n):
                 self._defs.append((vname, f.causality, f.variability, f.unit, f.description))
             pos += k

@@ -23,6 +23,9 @@ Conventions (both roles)
   variables ``memory.<field>.base.lo``/``.base.hi``/``.size`` give the address and byte size of a
   float64 buffer holding the whole field (OSMP's binary-variable convention, see
   :func:`memory_names`); one FMI call and a memory copy move a field.
+* Diagnostics (1.4, optional): a structure's rotary-inertia factor, stable sub-step, rotary
+  frequency shift and sub-step count, a fluid's 6 x 6 rigid-body added mass (``tensor`` fields);
+  the master reports those an FMU has and omits the others.
 """
 from __future__ import annotations
 
@@ -34,13 +37,15 @@ __all__ = ["Field", "Role", "ROLES", "STRUCTURE", "FLUID", "variable_names", "la
            "UNITS", "CONTRACT_VERSION", "packed_name", "packable", "pack", "unpack", "memory_names",
            "split_address", "join_address"]
 
-CONTRACT_VERSION = "1.3"
+CONTRACT_VERSION = "1.4"
 
 #: SI unit definitions used by the contract: name -> exponents (kg, m, s).
 UNITS = {
     "m": (0, 1, 0),
     "m/s": (0, 1, -1),
     "m2": (0, 2, 0),
+    "kg.m": (1, 1, 0),
+    "kg.m2": (1, 2, 0),
     "Pa": (1, -1, -2),
     "N": (1, 1, -2),
     "J": (1, 2, -2),
@@ -58,8 +63,9 @@ UNITS = {
 class Field:
     """One variable family of a role.
 
-    shape: ``"item"`` (one scalar per item: ``p[i]``), ``"vector"`` (three per item: ``u[i,k]``) or
-    ``"scalar"`` (a single variable ``name``).
+    shape: ``"item"`` (one scalar per item: ``p[i]``), ``"vector"`` (three per item: ``u[i,k]``),
+    ``"scalar"`` (a single variable ``name``) or ``"tensor"`` (a 3 x 3 matrix of the unit, not per
+    item: ``name[j,k]``, row j, column k, row-major value references).
     """
 
     name: str
@@ -72,7 +78,11 @@ class Field:
 
     @property
     def per_item(self) -> int:
-        return {"item": 1, "vector": 3, "scalar": 0}[self.shape]
+        return {"item": 1, "vector": 3, "scalar": 0, "tensor": 0}[self.shape]
+
+    def size(self, n: int) -> int:
+        """Number of FMI variables of the field for ``n`` items."""
+        return {"item": n, "vector": 3 * n, "scalar": 1, "tensor": 9}[self.shape]
 
 
 @dataclass(frozen=True)
@@ -131,6 +141,17 @@ STRUCTURE = Role(
         _f("E_plastic", "scalar", "output", "continuous", "J", False, "plastic dissipation"),
         _f("W_ext", "scalar", "output", "continuous", "J", False,
            "work done on the structure by the applied loads"),
+        # diagnostics (contract 1.4, optional): reported by the master in summary.json
+        _f("rotary_inertia_factor", "scalar", "calculatedParameter", "fixed", "1", False,
+           "factor applied to the physical rotary inertia rho t^3/12 of a shell (1 = unscaled)"),
+        _f("dt_stable", "scalar", "calculatedParameter", "fixed", "s", False,
+           "largest internal (sub-)step the unit takes; it sub-steps ceil(dt/dt_stable) times in a "
+           "communication step dt"),
+        _f("rotary_frequency_shift", "scalar", "calculatedParameter", "fixed", "1", False,
+           "relative lowering of the flexural-wave frequency by the rotary-inertia scaling at the "
+           "shortest wavelength the mesh resolves (2 particle spacings), Mindlin plate dispersion"),
+        _f("n_substeps", "scalar", "output", "continuous", "1", False,
+           "internal sub-steps taken in the last communication step"),
     ),
     one_of=(("p", "f"),),
 )
@@ -164,6 +185,16 @@ FLUID = Role(
            "work done by the fluid pressure on the structure, integral of -sum(p*A*v.n) dt"),
         _f("rho", "scalar", "parameter", "fixed", "kg/m3", False, "fluid density"),
         _f("c", "scalar", "parameter", "fixed", "m/s", False, "sound speed"),
+        # diagnostics (contract 1.4, optional): the 6 x 6 rigid-body added mass of the wet surface,
+        # M = [[tt, tr], [tr^T, rr]], translations (m) and rotations (rad) about the wet surface's
+        # area centroid sum(A xc)/sum(A), global axes
+        _f("added_mass_tt", "tensor", "calculatedParameter", "fixed", "kg", False,
+           "rigid-body added mass, force j per translational acceleration k"),
+        _f("added_mass_tr", "tensor", "calculatedParameter", "fixed", "kg.m", False,
+           "rigid-body added mass, force j per angular acceleration k about the area centroid"),
+        _f("added_mass_rr", "tensor", "calculatedParameter", "fixed", "kg.m2", False,
+           "rigid-body added moment of inertia, moment j per angular acceleration k about the "
+           "area centroid"),
     ),
     one_of=(("u", "un"), ("v", "vn")),
 )
@@ -177,6 +208,8 @@ def variable_names(f: Field, n: int) -> list[str]:
         return [f.name]
     if f.shape == "item":
         return [f"{f.name}[{i}]" for i in range(1, n + 1)]
+    if f.shape == "tensor":
+        return [f"{f.name}[{j},{k}]" for j in (1, 2, 3) for k in (1, 2, 3)]
     return [f"{f.name}[{i},{k}]" for i in range(1, n + 1) for k in (1, 2, 3)]
 
 

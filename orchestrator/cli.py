@@ -204,6 +204,10 @@ def _main(argv=None) -> int:
               f"-> {summary['results']}")
         for p in summary.get("plots", []):
             print(f"  plot: {p}")
+        from .report import format_diagnostics
+        text = format_diagnostics(summary)
+        if text:
+            print(text)
         return 0
     except (CaseError, ContractError, StabilityError, CouplingError, CheckpointError, FMUFileError,
             UnitInputError,

@@ -383,7 +383,8 @@ class Unit:
             vrs = [self.vars[nm].valueReference for nm in names]
             self._vr[f.name] = (ctypes.c_uint * len(vrs))(*vrs)
             buf = np.zeros(len(vrs))
-            self.fields[f.name] = buf.reshape(self.n, 3) if f.shape == "vector" else buf
+            self.fields[f.name] = (buf.reshape(self.n, 3) if f.shape == "vector" else
+                                   buf.reshape(3, 3) if f.shape == "tensor" else buf)
         self._packed: dict[str, ctypes.Array] = {}
         self._memory: dict[str, tuple] = {}
         for f in self.role.fields:

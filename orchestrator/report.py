@@ -1,9 +1,103 @@
-"""Post-run figures from a results file: probe peaks, energy balance, force balance."""
+"""Run figures: the units' diagnostics (rotary inertia, stable step, added mass), the structure's
+rigid-body (mass-weighted) motion per recorded step, and the post-run figures of a results file
+(probe peaks, energy and force balance, final rigid-body motion)."""
 from __future__ import annotations
+
+import sys
 
 import numpy as np
 
 from .results import completed_steps, open_results
+
+
+#: warn when the rotary-inertia scaling lowers the mesh's shortest flexural waves by more than this
+ROTARY_SHIFT_WARN = 0.01
+
+#: results.h5 series of the rigid-body motion (global frame): mass-weighted mean u and v
+RIGID_SERIES = {"rigid/u": (3,), "rigid/v": (3,)}
+
+
+def rigid_weights(master) -> tuple[np.ndarray, str]:
+    """Mass weights (n,) of the structure's points, summing to 1, and what they are: the points'
+    mass m_area * area (kg) where the structure exposes a finite m_area, else the area (a uniform
+    surface density; a fixed body's m_area is infinite, and it does not move)."""
+    area = np.asarray(master.As, float)
+    if master.s.has("m_area"):
+        m = np.asarray(master.s.get("m_area"), float) * area
+        if np.all(np.isfinite(m)) and m.sum() > 0:
+            return m / m.sum(), "m_area*area"
+    return area / area.sum(), "area"
+
+
+def rigid_motion(master, weights) -> dict:
+    """This step's rigid-body motion: the mass-weighted mean displacement and velocity (m, m/s,
+    global frame) of the structure's points, i.e. of its centre of mass (``RIGID_SERIES`` keys)."""
+    return {"rigid/u": weights @ master.u_s, "rigid/v": weights @ master.v_s}
+
+
+def _scalar(unit, name):
+    return float(unit.get(name)[0]) if unit.has(name) else None
+
+
+def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
+    """The optional diagnostics of the units (contract 1.4) for summary.json, after setup.
+
+    ``structure``: rotary_inertia_factor, dt_stable (s), substeps_per_step = ceil(dt / dt_stable),
+    rotary_frequency_shift; ``fluid``: added_mass (6 x 6, translations then rotations about
+    ``added_mass_origin``, the wet surface's area centroid; kg, kg m, kg m2) and its translational
+    diagonal; None for what a unit does not expose. ``warnings``: printed to ``stream`` as well."""
+    s, f = master.s, master.f
+    st = {"rotary_inertia_factor": _scalar(s, "rotary_inertia_factor"),
+          "dt_stable": _scalar(s, "dt_stable"), "rotary_frequency_shift":
+          _scalar(s, "rotary_frequency_shift"), "substeps_per_step": None}
+    if st["dt_stable"] and st["dt_stable"] > 0:
+        st["substeps_per_step"] = max(1, int(np.ceil(dt / st["dt_stable"] - 1e-12)))
+    fl = {"added_mass": None, "added_mass_origin": None, "added_mass_translational": None}
+    if all(f.has(k) for k in ("added_mass_tt", "added_mass_tr", "added_mass_rr")):
+        tt, tr, rr = (np.array(f.get(k)) for k in ("added_mass_tt", "added_mass_tr", "added_mass_rr"))
+        M = np.block([[tt, tr], [tr.T, rr]])
+        if np.all(np.isfinite(M)):
+            fl["added_mass"] = M.tolist()
+            fl["added_mass_translational"] = np.diag(tt).tolist()
+            area = np.asarray(master.Af, float)
+            fl["added_mass_origin"] = (area @ np.asarray(master.xf, float) / area.sum()).tolist()
+        else:
+            fl["note"] = "the fluid unit reports no added mass (NaN: no boundary-element operator)"
+    warnings = []
+    shift = st["rotary_frequency_shift"]
+    if shift is not None and shift > ROTARY_SHIFT_WARN:
+        warnings.append(
+            f"the structure's rotary-inertia scaling (factor {st['rotary_inertia_factor']:.3g}) "
+            f"lowers the flexural frequency of the mesh's shortest waves (2 spacings) by "
+            f"{100 * shift:.1f} % (> {100 * ROTARY_SHIFT_WARN:.0f} %; longer waves less, "
+            "docs/shell.md §9); set the structure parameter rotary_scaling = 1 for the physical "
+            "rotary inertia (a smaller stable step)")
+    for w in warnings:
+        print(f"warning: {w}", file=stream)
+    return {"structure": st, "fluid": fl, "warnings": warnings}
+
+
+def format_diagnostics(summary: dict) -> str:
+    """The lines `undex run` prints after a run: structure step and scaling, rigid-body motion,
+    translational added mass, warnings."""
+    d = summary.get("diagnostics") or {}
+    st, fl = d.get("structure") or {}, d.get("fluid") or {}
+    out = []
+    if st.get("dt_stable"):
+        out.append(f"  structure: stable step {st['dt_stable']:.3g} s, {st['substeps_per_step']} "
+                   f"sub-steps per communication step, rotary-inertia factor "
+                   f"{st['rotary_inertia_factor']:.3g} (flexural shift at 2 spacings "
+                   f"{100 * st['rotary_frequency_shift']:.2g} %)")
+    rb = summary.get("rigid_body")
+    if rb:
+        out.append("  rigid body (centre of mass) at the end: u = [" + ", ".join(
+            f"{x:.4g}" for x in rb["u_final"]) + "] m, v = [" + ", ".join(
+            f"{x:.4g}" for x in rb["v_final"]) + "] m/s")
+    if fl.get("added_mass_translational"):
+        out.append("  fluid added mass (translations x, y, z): " + ", ".join(
+            f"{x:.4g}" for x in fl["added_mass_translational"]) + " kg")
+    out += [f"  warning: {w}" for w in d.get("warnings", [])]
+    return "\n".join(out)
 
 
 def analyse(h5path) -> dict:
@@ -15,6 +109,7 @@ def analyse(h5path) -> dict:
       the structure's energy change E_kin + E_int (from the structure unit), and the structure's own
       balance W_ext vs E_kin + E_int; each as max_t |difference| / max_t |energy| (``*_rel``).
     * ``force_balance``: max_t |F_fluid - F_structure| / max_t |F_fluid| and the rms ratio over time.
+    * ``rigid_body``: the final rigid-body (centre-of-mass) displacement and velocity, global frame.
     """
     out = {}
     with open_results(h5path) as f:
@@ -45,6 +140,10 @@ def analyse(h5path) -> dict:
             if "W_ext" in e:
                 en["structure_balance_rel"] = float(np.abs(e["W_ext"] - es).max() / scale)
         out["energy"] = en
+        if "rigid/u" in f and n:
+            out["rigid_body"] = {"u_final": f["rigid/u"][n - 1].tolist(),
+                                 "v_final": f["rigid/v"][n - 1].tolist(),
+                                 "weights": str(f.attrs.get("rigid_weights", ""))}
         if "balance/force_fluid" in f:
             Ff = f["balance/force_fluid"][:n]
             Fs = f["balance/force_structure"][:n]

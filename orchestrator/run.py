@@ -19,6 +19,7 @@ from interface.check import check_fmu
 from .case import Case, CaseError, check_folder
 from . import fmu as fmu_module
 from .fmu import Unit, UnitError, default_cache, file_digest
+from . import report
 from .master import Master
 from .monitor import DivergenceError, DivergenceMonitor
 
@@ -289,19 +290,21 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
     h5 = out / "results.h5"
     writer = None
     status, message = "completed", ""
-    stability = None
+    stability = diagnostics = None
     monitor = None
     done = 0            # completed communication steps
     recorded = [-1]     # last step written to the results
     try:
         master.setup(ps, pf, case.start)
         stability = explicit_stability(case, master)
+        diagnostics = report.unit_diagnostics(master, case.dt)
+        rigid_w, rigid_basis = report.rigid_weights(master)
         probes = _probes(case, master)
         monitor = master.monitor = DivergenceMonitor(master)
         f_opt = [k for k in OPTIONAL_F if f.has(k)]
         series = {f"probes/{p.name}": () for p in probes}
         series.update({"balance/force_fluid": (3,), "balance/force_structure": (3,),
-                       "energy/W_interface": ()})
+                       "energy/W_interface": (), **report.RIGID_SERIES})
         series.update({f"energy/{k.split('/')[1]}": () for k in monitor.energies})
         if case.fields:
             series.update({"structure/u": (s.n, 3), "structure/v": (s.n, 3), "fluid/p": (f.n,)})
@@ -324,7 +327,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
                  "structure_model": s.md.modelName, "fluid_fmu": str(paths["fluid"]),
                  "fluid_guid": f.guid, "fluid_model": f.md.modelName, "dt": case.dt,
                  "coupling_order": case.order, "loads": case.loads, "same_mesh": same_mesh,
-                 "scheme": case.scheme}
+                 "scheme": case.scheme, "rigid_weights": rigid_basis}
         writer = ckpt.results_writer(h5, series, static=static, attrs=attrs)
         s.on_long_call = f.on_long_call = writer.flush
 
@@ -346,6 +349,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
             data["balance/force_fluid"] = Ff
             data["balance/force_structure"] = Fs
             data["energy/W_interface"] = master.work_interface
+            data.update(report.rigid_motion(master, rigid_w))
             for key, value in monitor.energies.items():     # read by the monitor this step
                 data[f"energy/{key.split('/')[1]}"] = value
             if case.fields:
@@ -403,6 +407,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
     finally:
         summary = _summary(case, master, status, message, done, t_wall, t_build, h5)
         summary["stability"] = stability
+        summary["diagnostics"] = diagnostics
         summary["divergence_check"] = monitor.summary() if monitor is not None else None
         summary["checkpoint"] = ckpt.info()
         if writer is not None:
@@ -411,6 +416,8 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
         master.close()
         if writer is not None:
             from .report import analyse
+            if diagnostics is not None and master.s.has("n_substeps"):
+                diagnostics["structure"]["substeps_last_step"] = int(master.s.get("n_substeps")[0])
             from .results import write_probes_csv
             from .vtkhdf import write_vtkhdf
             from .xdmf import write_xdmf

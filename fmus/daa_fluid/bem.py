@@ -32,7 +32,8 @@ import scipy.linalg as sla
 from scipy.spatial import cKDTree
 
 __all__ = ["panel_geometry", "triangle_rule", "assemble_GH", "polygon_inverse_r_integral",
-           "added_mass_operator", "cached_added_mass_operator", "BEMResult"]
+           "added_mass_operator", "cached_added_mass_operator", "BEMResult", "rigid_modes",
+           "rigid_added_mass"]
 
 # Dunavant (1985) degree-5 7-point rule on the reference triangle: barycentric coordinates, weights (sum 1).
 _A1, _B1 = 0.059715871789770, 0.470142064105115
@@ -228,6 +229,25 @@ def added_mass_operator(mesh, *, check=True, **quad):
             raise ValueError(f"mesh {mesh.name!r}: rigid-body added masses/rho {m_rigid} m^3 not positive: "
                              f"normals must point into the fluid")
     return res
+
+
+def rigid_modes(xc, nc, area):
+    """Normal wall velocities (N, 6) of the six unit rigid-body motions, and their origin (3,):
+    translations e_k (column k: n_k) and rotations about the wet surface's area centroid
+    x_o = sum(A xc)/sum(A) (column 3+k: ((xc - x_o) x n)_k), global axes (docs/bem.md §7)."""
+    xo = np.asarray(area, float) @ np.asarray(xc, float) / float(np.sum(area))
+    nc = np.asarray(nc, float)
+    return np.hstack([nc, np.cross(np.asarray(xc, float) - xo, nc)]), xo
+
+
+def rigid_added_mass(S, xc, nc, area, rho):
+    """The 6 x 6 rigid-body added mass of the wet surface, M = rho N^T S N (docs/bem.md §7):
+    N = :func:`rigid_modes` (translations in m, rotations in rad about the area centroid),
+    S = 1/2 (A L + (A L)^T) (m3) of :class:`BEMResult`. Blocks [[tt, tr], [tr^T, rr]] in kg,
+    kg m, kg m2; symmetric positive semi-definite. Returns (M (6, 6), origin (3,))."""
+    N, xo = rigid_modes(xc, nc, area)
+    M = rho * (N.T @ (S @ N))
+    return 0.5 * (M + M.T), xo
 
 
 def _symmetrize_inplace(S, block=512):

@@ -20,6 +20,7 @@ _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
 _daa = import_module(_pkg + ".daa_fluid.daa")
 _incident = import_module(_pkg + ".daa_fluid.incident")
+_bem = import_module(_pkg + ".daa_fluid.bem")
 IncidentWave = _incident.IncidentWave
 Param = _base.Param
 
@@ -29,7 +30,8 @@ _vec = _base.vector_params
 
 class DAAFluidSlave(_base.UnitSlave):
     role = "fluid"
-    optional_fields = ("u", "v", "un", "vn", "p_inc", "p_sca", "cavitating", "W_fluid", "rho", "c")
+    optional_fields = ("u", "v", "un", "vn", "p_inc", "p_sca", "cavitating", "W_fluid", "rho", "c",
+                       "added_mass_tt", "added_mass_tr", "added_mass_rr")
     outputs = {"p": "p", "p_inc": "p_inc", "p_sca": "p_sca", "cavitating": "cavitating",
                "W_fluid": "work"}
     parameters = (
@@ -109,4 +111,12 @@ class DAAFluidSlave(_base.UnitSlave):
             p_atm=self.param("p_atm"), gravity=self.param("gravity"), free_surface=fs,
             operator_cache=self._operator_cache())
         fluid.initialize(0.0 if self._t0 is None else self._t0)
+        # diagnostics (contract 1.4): NaN for pwa, which assembles no boundary-element operator
+        M = np.full((6, 6), np.nan)
+        if fluid.order != "pwa":   # M_f = rho S already holds rho
+            M = _bem.rigid_added_mass(fluid.added_mass_matrix, fluid.centroids, fluid.normals,
+                                      fluid.areas, 1.0)[0]
+        self.fields["added_mass_tt"][...] = M[:3, :3]
+        self.fields["added_mass_tr"][...] = M[:3, 3:]
+        self.fields["added_mass_rr"][...] = M[3:, 3:]
         return fluid

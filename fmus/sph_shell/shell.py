@@ -37,6 +37,35 @@ KERNELS = kernels.BACKEND
 AUTO_J = 0.1
 
 
+def mindlin_flexural_frequency(k, *, E, nu, rho, t, shear_factor=5.0 / 6.0, inertia_factor=1.0):
+    """Angular frequency (rad/s) of the flexural (lower) branch of a Mindlin plate at wavenumber
+    k (rad/m, array or scalar), with the rotary inertia alpha rho t^3/12 (alpha = ``inertia_factor``).
+
+    Plane wave w, psi ~ exp(i(kx - wt)) in  m w'' = S (w'' + psi')  and
+    J psi'' = D psi'' - S (w' + psi)  (m = rho t, J = alpha rho t^3/12, D = E t^3/(12(1 - nu^2)),
+    S = kappa G t) gives  m J w^4 - [m (D k^2 + S) + J S k^2] w^2 + S D k^4 = 0;
+    the smaller root is the flexural branch (docs/shell.md §9)."""
+    k = np.asarray(k, dtype=float)
+    m, D = rho * t, E * t**3 / (12.0 * (1.0 - nu**2))
+    S = shear_factor * E / (2.0 * (1.0 + nu)) * t
+    J = inertia_factor * rho * t**3 / 12.0
+    b = m * (D * k**2 + S) + J * S * k**2
+    c = S * D * k**4
+    # smaller root of a x^2 - b x + c, a = m J, written without cancellation: 2c / (b + sqrt(b^2 - 4ac))
+    w2 = 2.0 * c / (b + np.sqrt(np.maximum(b * b - 4.0 * m * J * c, 0.0)))
+    return np.sqrt(w2)
+
+
+def rotary_frequency_shift(spacing, *, E, nu, rho, t, inertia_factor, shear_factor=5.0 / 6.0):
+    """1 - omega_scaled / omega_physical of the Mindlin flexural branch at the shortest wavelength
+    a mesh of particle spacing ``spacing`` (m) resolves, 2 spacings (k = pi / spacing); 0 for an
+    unscaled rotary inertia. The longer waves are shifted less (docs/shell.md §9)."""
+    k = np.pi / spacing
+    kw = dict(E=E, nu=nu, rho=rho, t=t, shear_factor=shear_factor)
+    return float(1.0 - mindlin_flexural_frequency(k, inertia_factor=inertia_factor, **kw)
+                 / mindlin_flexural_frequency(k, inertia_factor=1.0, **kw))
+
+
 def _dot(a, b):
     return np.einsum("ij,ij->i", a, b)
 
@@ -185,6 +214,11 @@ class SPHShell:
                 raise ValueError(f"rotary_scaling: expected 'auto' or a factor >= 1, got {rotary_scaling!r}")
         self.rotary_inertia_factor = alpha
         self.inertia = alpha * self.rho * t**3 * self.area0 / 12.0
+        shear = getattr(section, "shear_factor", 5.0 / 6.0)
+        #: flexural-frequency lowering by the scaling at the 2-spacing wavelength (reporting)
+        self.rotary_frequency_shift = rotary_frequency_shift(
+            h_mean, E=float(mat.E), nu=float(mat.nu), rho=self.rho, t=t, inertia_factor=alpha,
+            shear_factor=float(shear))
 
         # supports
         self._bc_nodes, self._Pv, self._Pw = build_projectors(tuple(supports), X)
@@ -200,6 +234,7 @@ class SPHShell:
             self._build_hourglass(ops)
 
         self.stable_dt = self._compute_stable_dt()
+        self.last_substeps = 0
         self.initialize()
 
     # ------------------------------------------------------------------ set-up helpers
@@ -500,6 +535,7 @@ class SPHShell:
             if moments.shape != (self.n, 3) or not np.all(np.isfinite(moments)):
                 raise ValueError(f"moments: expected finite values of shape ({self.n}, 3), got {moments.shape}")
         nsub = self.n_substeps(dt)
+        self.last_substeps = nsub            # reporting (contract n_substeps)
         h = dt / nsub
         self.f_ext = self._external(pressure, forces)
         self.m_ext = np.zeros((self.n, 3)) if moments is None else _c(moments)

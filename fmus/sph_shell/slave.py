@@ -26,7 +26,8 @@ Param = _base.Param
 
 class SPHShellSlave(_base.UnitSlave):
     role = "structure"
-    optional_fields = ("p", "f", "m_area", "E_kin", "E_int", "E_plastic", "W_ext")
+    optional_fields = ("p", "f", "m_area", "E_kin", "E_int", "E_plastic", "W_ext",
+                       "rotary_inertia_factor", "dt_stable", "rotary_frequency_shift", "n_substeps")
     outputs = {"u": "u", "v": "v"}
     parameters = (
         Param("E", 210.0e9, "Pa", "Young's modulus"),
@@ -96,6 +97,10 @@ class SPHShellSlave(_base.UnitSlave):
             self.log("sph_shell: numba is not installed: the time loop runs its numpy/scipy form "
                      "(same results, slower; pip install numba for the compiled parallel kernels)", status=_base.Fmi2Status.warning)
         self.fields["m_area"][:] = shell.rho * shell.thickness
+        # diagnostics (contract 1.4): the sub-step it takes is the safety fraction of the limit
+        self.fields["rotary_inertia_factor"][0] = shell.rotary_inertia_factor
+        self.fields["dt_stable"][0] = shell.safety * shell.stable_dt
+        self.fields["rotary_frequency_shift"][0] = shell.rotary_frequency_shift
         self.log(f"sph_shell: {shell.n} particles, {shell.n_stress} stress points, stable dt "
                  f"{shell.stable_dt:.3e} s, rotary-inertia factor {shell.rotary_inertia_factor:.3g}")
         return shell
@@ -107,3 +112,4 @@ class SPHShellSlave(_base.UnitSlave):
         self.fields["E_int"][0] = e["internal"]
         self.fields["E_plastic"][0] = e["plastic"]
         self.fields["W_ext"][0] = e["external"]
+        self.fields["n_substeps"][0] = self.solver.last_substeps

@@ -1,0 +1,126 @@
+"""Study: the long-time rigid drift of the shipped capped cylinders (issue 14 item 5, first bullet).
+
+Runs the shipped cases to ``--end`` (default 4 ms) in variants that separate the possible causes and
+prints, per variant, the centre-of-mass (rigid-body) displacement along the incident direction at
+1, 2, 3 and 4 ms relative to the long-wave value (docs/coupling.md §7)
+
+    X_lw = (rho V + m_a) / (M + m_a) * I / (rho c),   I = P0 theta  (the incident impulse per area),
+
+the rigid displacement of a body of mass M, displaced volume V and translational added mass m_a
+(the fluid unit's own, from its boundary-element operator: summary.json diagnostics) under a plane
+wave much longer than the body. Variants (``--variants``, default all):
+
+  base        the shipped case (daa2, explicit, dt = 1 µs, SPH shell)
+  dt05        dt = 0.5 µs                 (time-discretization / first-order coupling error)
+  implicit    implicit coupling (IQN-ILS) (removes the staggering's coupling error)
+  daa1        fluid order daa1            (the fluid model's late-time behaviour)
+  rigid       rigid_body structure, same mesh and mass (no elastic modes: structural effects)
+  consistent  loads = "consistent" instead of "conservative" (the load/mass mapping)
+
+    python tests/benchmarks/bench_drift.py [--cases transverse longitudinal] [--variants base rigid]
+                                           [--end 4e-3] [--h 0.05] [--out DIR]
+
+Each run takes ~1-3 min of co-simulation on the 2-core development machine (implicit ~6 x).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+
+import numpy as np
+
+from orchestrator.case import load_case
+from orchestrator.results import open_results
+from orchestrator.run import run_case
+
+CASES = {"transverse": "paper_5_2_transverse", "longitudinal": "paper_5_1_longitudinal"}
+
+
+def variant_case(case_key, variant, end, out, h=None):
+    case = load_case(CASES[case_key], output_dir=out)
+    case.end, case.plots, case.fields, case.snapshots = end, False, False, ()
+    if h is not None:      # a coarser (or finer) mesh of the same body
+        case.structure.mesh = {**case.structure.mesh, "element_size": h}
+        case.structure.mesh.pop("n_circ", None)
+    if variant == "dt05":
+        case.dt = 0.5e-6
+        case.every = 2 * case.every
+    elif variant == "implicit":
+        case.scheme = "implicit"
+        case.implicit = {"accelerator": "iqn-ils", "tol_motion": 1e-8, "tol_pressure": 1e-8}
+    elif variant == "daa1":
+        case.fluid.parameters["order"] = "daa1"
+    elif variant == "rigid":
+        p = case.structure.parameters
+        case.structure.unit = "rigid_body"
+        case.structure.parameters = {"surface_density": p["density"] * p["thickness"]}
+    elif variant == "consistent":
+        case.loads = "consistent"
+    elif variant != "base":
+        raise SystemExit(f"unknown variant {variant!r}")
+    return case
+
+
+def long_wave_displacement(case, summary, h5):
+    """X_lw of the module docstring along the incident direction e (m), and its inputs."""
+    fp, sp = case.fluid.parameters, case.structure.parameters
+    rho, c, P0, theta = fp["rho"], fp["c"], fp["P0"], fp["theta"]
+    e = np.asarray(fp["direction"], float)
+    e /= np.linalg.norm(e)
+    with open_results(h5) as f:
+        xc, nc, A = f["fluid/xc"][:], f["fluid/nc"][:], f["fluid/area"][:]
+        As = f["structure/area"][:]
+    V = float(np.sum(A * np.einsum("ij,ij->i", xc, nc)) / 3.0)       # divergence theorem
+    M = float(sp.get("surface_density") or sp["density"] * sp["thickness"]) * float(As.sum())
+    Ma = np.asarray(summary["diagnostics"]["fluid"]["added_mass"])[:3, :3]
+    ma = float(e @ Ma @ e)
+    return (rho * V + ma) / (M + ma) * P0 * theta / (rho * c), dict(V=V, M=M, m_a=ma)
+
+
+def run_variant(case_key, variant, end, root, h=None):
+    out = os.path.join(root, f"{case_key}_{variant}" + (f"_h{h:g}" if h else ""))
+    case = variant_case(case_key, variant, end, out, h)
+    tic = time.perf_counter()
+    s = run_case(case, cache=os.environ.get("UNDEX_CACHE"), progress=False)
+    wall = time.perf_counter() - tic
+    X, parts = long_wave_displacement(case, s, s["results"])
+    e = np.asarray(case.fluid.parameters["direction"], float)
+    with open_results(s["results"]) as f:
+        t, u = f["time"][:], f["rigid/u"][:] @ (e / np.linalg.norm(e))
+    rows = {}
+    for tm in (1e-3, 2e-3, 3e-3, 4e-3):
+        if tm <= end * (1 + 1e-9):
+            rows[f"{tm * 1e3:.0f}ms"] = float(u[np.argmin(np.abs(t - tm))] / X - 1.0)
+    return dict(case=case_key, variant=variant, X_lw=X, wall=wall, rel=rows, **parts)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--variants", nargs="+",
+                    default=["base", "dt05", "implicit", "daa1", "rigid", "consistent"])
+    ap.add_argument("--end", type=float, default=4e-3)
+    ap.add_argument("--h", type=float, default=None,
+                    help="structure element size (m; default the shipped 0.024 with 32 around)")
+    ap.add_argument("--out", default=None, help="output root (default: a temporary folder)")
+    a = ap.parse_args(argv)
+    root = a.out or tempfile.mkdtemp(prefix="bench_drift_")
+    results = []
+    for ck in a.cases:
+        for v in a.variants:
+            r = run_variant(ck, v, a.end, root, a.h)
+            results.append(r)
+            cols = "  ".join(f"{k}: {100 * x:+.2f} %" for k, x in r["rel"].items())
+            print(f"{ck:12s} {v:10s} X_lw = {r['X_lw']:.5e} m (m_a = {r['m_a']:.4g} kg, "
+                  f"M = {r['M']:.4g} kg, V = {r['V']:.5g} m3)  x_cm/X_lw - 1: {cols}  "
+                  f"[{r['wall']:.0f} s]", flush=True)
+    with open(os.path.join(root, "drift.json"), "w") as fh:
+        json.dump(results, fh, indent=1)
+    print(f"-> {root}/drift.json")
+
+
+if __name__ == "__main__":
+    main()

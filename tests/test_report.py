@@ -1,0 +1,185 @@
+"""Reporting (issue 14 item 6): rigid-body added mass, Mindlin dispersion of the rotary-inertia
+scaling, the units' diagnostics and the rigid-body histories in summary.json / results.h5.
+
+* The 6 x 6 added mass from the BEM operator (``bem.rigid_added_mass``) against exact and
+  independent values: the sphere's translational added mass rho 2/3 pi a^3 (exact potential flow),
+  and the capped cylinder (the shipped mesh) against an axisymmetric ring-source computation
+  (tests/reference/axisym_added_mass.py, sharing nothing with bem.py), whose own convergence is
+  checked here as well.
+* ``mindlin_flexural_frequency`` against the 2 x 2 Mindlin eigenproblem solved numerically and the
+  Kirchhoff limit; ``rotary_frequency_shift`` is 0 unscaled.
+* A short co-simulation (the set-up of tests/test_outputs.py, same FMUs) reports the diagnostics
+  and the rigid-body histories; a unit without the optional variables gets None and no warning.
+"""
+from __future__ import annotations
+
+import io
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from fmus.daa_fluid.bem import added_mass_operator, rigid_added_mass
+from fmus.geometry.generators import capped_cylinder, sphere
+from fmus.sph_shell.shell import mindlin_flexural_frequency, rotary_frequency_shift
+from orchestrator import report
+from orchestrator.case import load_case
+from orchestrator.results import open_results
+from orchestrator.run import run_case
+from reference.axisym_added_mass import CappedCylinder, Sphere
+from reference.axisym_added_mass import added_mass as axisym_added_mass
+
+RHO = 1026.0
+
+
+def _bem_added_mass(mesh):
+    res = added_mass_operator(mesh)
+    return rigid_added_mass(res.S, mesh.cell_centroids(), mesh.cell_normals(), mesh.cell_areas(),
+                            RHO)
+
+
+def test_reference_is_exact_on_the_sphere():
+    ref = axisym_added_mass(Sphere(0.5), RHO)
+    exact = RHO * 2.0 / 3.0 * np.pi * 0.5 ** 3
+    assert ref["axial"] == pytest.approx(exact, rel=1e-6)        # measured 3e-9
+    assert ref["transverse"] == pytest.approx(exact, rel=1e-6)
+    assert abs(ref["pitch"]) < 1e-9 * exact * 0.25
+
+
+def test_sphere_added_mass_converges_to_exact():
+    """rho 2/3 pi a^3 on every translation, no rotational added mass, no coupling; constant-panel
+    collocation converges as h^2: the error must fall by > 2.5 x per halving of the spacing and be
+    below 1 % on the finer mesh (measured 1.9 % and 0.5 % for ~300 and ~1,200 panels)."""
+    a = 0.5
+    exact = RHO * 2.0 / 3.0 * np.pi * a ** 3
+    errs = []
+    for n in (300, 1200):
+        M, origin = _bem_added_mass(sphere(a, n_cells_target=n))
+        assert np.allclose(origin, 0.0, atol=1e-9)
+        tt = np.diag(M)[:3]
+        errs.append(np.abs(tt / exact - 1).max())
+        # rotations of a sphere move no fluid; off-diagonal terms vanish by symmetry
+        assert np.abs(M[3:, 3:]).max() < 1e-3 * exact * a ** 2
+        assert np.abs(M - np.diag(np.diag(M))).max() < 2e-3 * exact
+    assert errs[1] < 0.01 and errs[0] / errs[1] > 2.5, errs
+
+
+def test_capped_cylinder_added_mass_matches_axisymmetric_reference():
+    """The shipped cylinder mesh (1,984 panels, axis x) against the ring-source reference of the
+    exact geometry (axis z there): axial, transverse and pitch within 1 % (measured -0.8 %,
+    -0.08 %, -0.16 %: the 32-gon cross-section has 0.6 % less area than the circle). The
+    reference converges: halving its resolution moves it by < 0.5 % (measured 0.3 %), so its
+    own error is far below the tolerance."""
+    ref = axisym_added_mass(CappedCylinder(0.1, 1.2), RHO)
+    coarse = axisym_added_mass(CappedCylinder(0.1, 1.2), RHO, n_rings=80, n_coll=3, n_quad=6)
+    for k in ("axial", "transverse", "pitch"):
+        assert coarse[k] == pytest.approx(ref[k], rel=5e-3)
+    M, origin = _bem_added_mass(capped_cylinder(1.2, 0.1, 0.024, n_circ=32))
+    assert np.allclose(origin, 0.0, atol=1e-9)
+    assert M[0, 0] == pytest.approx(ref["axial"], rel=0.01)
+    assert M[1, 1] == pytest.approx(ref["transverse"], rel=0.01)
+    assert M[2, 2] == pytest.approx(ref["transverse"], rel=0.01)
+    assert M[4, 4] == pytest.approx(ref["pitch"], rel=0.01)         # rotation about y
+    assert M[5, 5] == pytest.approx(ref["pitch"], rel=0.01)         # about z
+    assert abs(M[3, 3]) < 1e-3 * M[4, 4]                            # roll moves (almost) no fluid
+    assert np.allclose(M, M.T)
+    assert np.all(np.linalg.eigvalsh(M) > -1e-9 * M.max())
+
+
+MAT = dict(E=210e9, nu=0.3, rho=7850.0, t=0.01)
+
+
+@pytest.mark.parametrize("alpha", [1.0, 5.0, 30.0])
+def test_mindlin_flexural_branch_is_the_lower_eigenvalue(alpha):
+    """The closed form is the smaller root of the 2 x 2 Mindlin plate problem K(k) x = w^2 M x."""
+    E, nu, rho, t = MAT["E"], MAT["nu"], MAT["rho"], MAT["t"]
+    S, D = 5 / 6 * E / (2 * (1 + nu)) * t, E * t ** 3 / (12 * (1 - nu ** 2))
+    for k in (1.0, 30.0, 300.0, 3000.0):
+        K = np.array([[S * k ** 2, -1j * S * k], [1j * S * k, D * k ** 2 + S]])
+        Mm = np.diag([rho * t, alpha * rho * t ** 3 / 12])
+        w2 = sla.eigh(K, Mm, eigvals_only=True)[0]
+        assert mindlin_flexural_frequency(k, **MAT, inertia_factor=alpha) == pytest.approx(
+            np.sqrt(w2), rel=1e-9)
+
+
+def test_mindlin_long_waves_are_kirchhoff_and_unscaled_shift_is_zero():
+    k = 1.0    # kt = 0.01: Mindlin differs from Kirchhoff by O((kt)^2) ~ 1e-4
+    kirchhoff = k ** 2 * np.sqrt(MAT["E"] * MAT["t"] ** 2 / (12 * (1 - MAT["nu"] ** 2) * MAT["rho"]))
+    assert mindlin_flexural_frequency(k, **MAT) == pytest.approx(kirchhoff, rel=1e-3)
+    assert rotary_frequency_shift(0.024, **MAT, inertia_factor=1.0) == 0.0
+    s5, s30 = (rotary_frequency_shift(0.024, **MAT, inertia_factor=a) for a in (5.0, 30.0))
+    assert 0 < s5 < s30 < 1
+
+
+class _FakeUnit:
+    def __init__(self, values):
+        self.values = values
+
+    def has(self, name):
+        return name in self.values
+
+    def get(self, name):
+        return np.atleast_1d(np.asarray(self.values[name], float))
+
+
+def test_diagnostics_of_units_without_the_optional_variables():
+    """A third-party pair exposing none of them: every figure None, no warning, nothing printed."""
+    master = SimpleNamespace(s=_FakeUnit({}), f=_FakeUnit({}), Af=np.ones(2), xf=np.zeros((2, 3)))
+    err = io.StringIO()
+    d = report.unit_diagnostics(master, 1e-6, stream=err)
+    assert d["warnings"] == [] and err.getvalue() == ""
+    assert set(d["structure"].values()) == {None} and d["fluid"]["added_mass"] is None
+
+
+def test_rotary_shift_warning_threshold():
+    def diag(shift):
+        s = _FakeUnit({"rotary_inertia_factor": 2.0, "dt_stable": 3e-7,
+                       "rotary_frequency_shift": shift})
+        err = io.StringIO()
+        d = report.unit_diagnostics(SimpleNamespace(s=s, f=_FakeUnit({})), 1e-6, stream=err)
+        return d, err.getvalue()
+
+    d, printed = diag(0.02)
+    assert d["structure"]["substeps_per_step"] == 4            # ceil(1e-6 / 3e-7)
+    assert len(d["warnings"]) == 1 and "2.0 %" in d["warnings"][0] and "warning:" in printed
+    d, printed = diag(0.005)
+    assert d["warnings"] == [] and printed == ""
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory, fmu_cache):
+    """The set-up of tests/test_outputs.py (same mesh, so the same FMUs in one session)."""
+    out = tmp_path_factory.mktemp("report")
+    case = load_case("paper_5_2_transverse", output_dir=out)
+    case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
+                           "element_size": 0.05}
+    case.end, case.every, case.snapshots, case.plots = 60e-6, 5, (), False
+    return out, run_case(case, cache=fmu_cache, progress=False)
+
+
+def test_summary_reports_diagnostics_and_rigid_motion(short_run):
+    out, summary = short_run
+    on_disk = json.loads((out / "summary.json").read_text())
+    d = on_disk["diagnostics"]
+    st, fl = d["structure"], d["fluid"]
+    # the shell's own figures: factor >= 1, a step below the communication step, the sub-steps
+    # it actually took in the last step = ceil(dt / dt_stable)
+    assert st["rotary_inertia_factor"] >= 1 and 0 < st["dt_stable"] < 1e-6
+    assert st["substeps_per_step"] == st["substeps_last_step"] == int(np.ceil(1e-6 / st["dt_stable"]))
+    assert (st["rotary_frequency_shift"] > report.ROTARY_SHIFT_WARN) == bool(d["warnings"])
+    M = np.array(fl["added_mass"])
+    mesh = capped_cylinder(1.2, 0.1, 0.05)
+    assert np.allclose(M, _bem_added_mass(mesh)[0], rtol=1e-9, atol=1e-9 * M.max())
+    with open_results(out / "results.h5") as f:
+        w = f["structure/area"][:] / f["structure/area"][:].sum()     # uniform shell: mass ~ area
+        u, v = f["structure/u"][:], f["structure/v"][:]
+        assert f.attrs["rigid_weights"] == "m_area*area"
+        assert np.allclose(f["rigid/u"][:], np.einsum("i,tik->tk", w, u), rtol=1e-12, atol=1e-18)
+        assert np.allclose(f["rigid/v"][:], np.einsum("i,tik->tk", w, v), rtol=1e-12, atol=1e-15)
+        final = f["rigid/u"][-1]
+    rb = on_disk["rigid_body"]
+    assert rb["u_final"] == pytest.approx(final.tolist()) and rb["u_final"][2] > 0   # along +z
+    text = report.format_diagnostics(on_disk)
+    assert "sub-steps per communication step" in text and "added mass" in text
