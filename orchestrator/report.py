@@ -77,6 +77,22 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
     return {"structure": st, "fluid": fl, "warnings": warnings}
 
 
+def final_diagnostics(master, diagnostics, steps: int):
+    """``diagnostics`` completed at the end of a run, before the units are closed: the sub-steps
+    the structure took in its last step (``substeps_last_step``; None without steps or without
+    the contract's n_substeps)."""
+    if diagnostics is None:
+        return None
+    st = diagnostics["structure"]
+    st["substeps_last_step"] = None
+    if steps > 0 and master.s.has("n_substeps"):
+        try:     # a unit that failed may refuse further calls; the run reports that failure
+            st["substeps_last_step"] = int(master.s.get("n_substeps")[0])
+        except Exception as exc:
+            st["note"] = f"n_substeps not read: {type(exc).__name__}: {exc}"
+    return diagnostics
+
+
 def format_diagnostics(summary: dict) -> str:
     """The lines `undex run` prints after a run: structure step and scaling, rigid-body motion,
     translational added mass, warnings."""

@@ -407,7 +407,7 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
     finally:
         summary = _summary(case, master, status, message, done, t_wall, t_build, h5)
         summary["stability"] = stability
-        summary["diagnostics"] = diagnostics
+        summary["diagnostics"] = report.final_diagnostics(master, diagnostics, done)
         summary["divergence_check"] = monitor.summary() if monitor is not None else None
         summary["checkpoint"] = ckpt.info()
         if writer is not None:
@@ -416,8 +416,6 @@ def run_case(case: Case, *, cache=None, progress=None, plots=None, paths=None,
         master.close()
         if writer is not None:
             from .report import analyse
-            if diagnostics is not None and master.s.has("n_substeps"):
-                diagnostics["structure"]["substeps_last_step"] = int(master.s.get("n_substeps")[0])
             from .results import write_probes_csv
             from .vtkhdf import write_vtkhdf
             from .xdmf import write_xdmf

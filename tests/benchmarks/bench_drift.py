@@ -2,7 +2,7 @@
 
 Runs the shipped cases to ``--end`` (default 4 ms) in variants that separate the possible causes and
 prints, per variant, the centre-of-mass (rigid-body) displacement along the incident direction at
-1, 2, 3 and 4 ms relative to the long-wave value (docs/coupling.md §7)
+1, 2, 3 and 4 ms relative to the long-wave value (docs/bem.md §7)
 
     X_lw = (rho V + m_a) / (M + m_a) * I / (rho c),   I = P0 theta  (the incident impulse per area),
 
@@ -41,13 +41,14 @@ CASES = {"transverse": "paper_5_2_transverse", "longitudinal": "paper_5_1_longit
 
 def variant_case(case_key, variant, end, out, h=None):
     case = load_case(CASES[case_key], output_dir=out)
-    case.end, case.plots, case.fields, case.snapshots = end, False, False, ()
+    case.end, case.plots, case.snapshots = end, False, ()
+    case.every = 50            # fields every 50 µs: enough for X* (below) at 1, 2, 3, 4 ms
     if h is not None:      # a coarser (or finer) mesh of the same body
         case.structure.mesh = {**case.structure.mesh, "element_size": h}
         case.structure.mesh.pop("n_circ", None)
     if variant == "dt05":
         case.dt = 0.5e-6
-        case.every = 2 * case.every
+        case.every = 100
     elif variant == "implicit":
         case.scheme = "implicit"
         case.implicit = {"accelerator": "iqn-ils", "tol_motion": 1e-8, "tol_pressure": 1e-8}
@@ -80,6 +81,25 @@ def long_wave_displacement(case, summary, h5):
     return (rho * V + ma) / (M + ma) * P0 * theta / (rho * c), dict(V=V, M=M, m_a=ma)
 
 
+def fluid_weighted_displacement(case, h5, e, M, ma):
+    """X*(t) = (M x_cm + rho e_n^T S w) / (M + m_a) (m): the rigid displacement with the fluid's
+    share of the elastic motion, w the normal displacement of the panels (mean of their nodes),
+    e_n = n.e. In the late-time (virtual-mass) limit M U + rho e_n^T S q is the momentum the
+    fluid force changes, so X* stops once the wave has passed, while x_cm alone still oscillates
+    with the elastic modes that the added mass couples to the translation."""
+    from fmus.daa_fluid.bem import cached_added_mass_operator
+    from orchestrator.run import make_mesh
+
+    mesh = make_mesh(case.structure.mesh, "bench")
+    cache = os.path.join(os.environ.get("UNDEX_CACHE", tempfile.gettempdir()), "bem")
+    S = cached_added_mass_operator(mesh, cache).S
+    with open_results(h5) as f:
+        t, u, xcm = f["time"][:], f["structure/u"][:], f["rigid/u"][:] @ e
+    w = np.einsum("tjk,jk->tj", u[:, mesh.cells, :].mean(axis=2), mesh.cell_normals())
+    en = mesh.cell_normals() @ e
+    return t, (M * xcm + case.fluid.parameters["rho"] * (w @ (S @ en))) / (M + ma)
+
+
 def run_variant(case_key, variant, end, root, h=None):
     out = os.path.join(root, f"{case_key}_{variant}" + (f"_h{h:g}" if h else ""))
     case = variant_case(case_key, variant, end, out, h)
@@ -90,11 +110,17 @@ def run_variant(case_key, variant, end, root, h=None):
     e = np.asarray(case.fluid.parameters["direction"], float)
     with open_results(s["results"]) as f:
         t, u = f["time"][:], f["rigid/u"][:] @ (e / np.linalg.norm(e))
-    rows = {}
+    ts, Xs = fluid_weighted_displacement(case, s["results"], e / np.linalg.norm(e), parts["M"],
+                                         parts["m_a"])
+    rows, rows_s = {}, {}
     for tm in (1e-3, 2e-3, 3e-3, 4e-3):
         if tm <= end * (1 + 1e-9):
             rows[f"{tm * 1e3:.0f}ms"] = float(u[np.argmin(np.abs(t - tm))] / X - 1.0)
-    return dict(case=case_key, variant=variant, X_lw=X, wall=wall, rel=rows, **parts)
+            rows_s[f"{tm * 1e3:.0f}ms"] = float(Xs[np.argmin(np.abs(ts - tm))] / X - 1.0)
+    late = ts >= 1.5e-3          # the wave has passed (8.7 decay constants)
+    slope = float(np.polyfit(ts[late], Xs[late] / X, 1)[0]) * 1e-3 if late.sum() > 2 else None
+    return dict(case=case_key, variant=variant, X_lw=X, wall=wall, rel=rows, rel_star=rows_s,
+                drift_per_ms=slope, **parts)
 
 
 def main(argv=None):
@@ -114,9 +140,11 @@ def main(argv=None):
             r = run_variant(ck, v, a.end, root, a.h)
             results.append(r)
             cols = "  ".join(f"{k}: {100 * x:+.2f} %" for k, x in r["rel"].items())
+            cols_s = "  ".join(f"{k}: {100 * x:+.2f} %" for k, x in r["rel_star"].items())
             print(f"{ck:12s} {v:10s} X_lw = {r['X_lw']:.5e} m (m_a = {r['m_a']:.4g} kg, "
-                  f"M = {r['M']:.4g} kg, V = {r['V']:.5g} m3)  x_cm/X_lw - 1: {cols}  "
-                  f"[{r['wall']:.0f} s]", flush=True)
+                  f"M = {r['M']:.4g} kg, V = {r['V']:.5g} m3)  [{r['wall']:.0f} s]\n"
+                  f"    x_cm/X_lw - 1: {cols}\n    X*/X_lw - 1:   {cols_s}   drift of X* after "
+                  f"1.5 ms: {100 * (r['drift_per_ms'] or float('nan')):+.3f} %/ms", flush=True)
     with open(os.path.join(root, "drift.json"), "w") as fh:
         json.dump(results, fh, indent=1)
     print(f"-> {root}/drift.json")
