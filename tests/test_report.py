@@ -183,3 +183,29 @@ def test_summary_reports_diagnostics_and_rigid_motion(short_run):
     assert rb["u_final"] == pytest.approx(final.tolist()) and rb["u_final"][2] > 0   # along +z
     text = report.format_diagnostics(on_disk)
     assert "sub-steps per communication step" in text and "added mass" in text
+
+
+@pytest.mark.parametrize("order", ["daa1", "daa2"])
+def test_fixed_body_receives_no_net_impulse(order):
+    """A fixed rigid body in a passing exponential wave receives zero net impulse (the force's
+    zero-frequency limit, -i w (rho V + m_a) u_i -> 0; every DAA order is exact there). The fluid's
+    incident input and output are exact step means (docs/daa.md §4.6), so the discrete sum of the
+    force over the history vanishes to round-off: measured 3e-8 of the absolute impulse; with end
+    / midpoint samples of the incident field it was 1.2e-3 (0.12 N s, the residual momentum that
+    made the shipped transverse cylinder drift, tests/benchmarks/bench_drift.py)."""
+    from fmus.daa_fluid.daa import DAAFluid
+    from fmus.daa_fluid.incident import IncidentWave
+
+    mesh = capped_cylinder(1.2, 0.1, 0.05)          # 354 panels, wave across the axis
+    A, nz = mesh.cell_areas(), mesh.cell_normals()[:, 2]
+    wave = IncidentWave.plane((0, 0, 1), (0, 0, -0.1), 1.57e6, 1.715e-4, c=1528.0, rho=RHO)
+    fluid = DAAFluid(mesh, rho=RHO, c=1528.0, order=order, wave=wave).initialize(0.0)
+    dt, zero, t = 1e-6, np.zeros(mesh.n_cells), 0.0
+    net = absolute = 0.0
+    for _ in range(3000):                           # 3 ms = 17 decay constants
+        fluid.step_normal(t, dt, zero, zero)
+        t += dt
+        fz = -np.sum(fluid.p * A * nz)
+        net += fz * dt
+        absolute += abs(fz) * dt
+    assert abs(net) < 1e-5 * absolute, (net, absolute)

@@ -33,9 +33,11 @@ that are actually integrated; none needs the structure's acceleration):
 
 Time integration over a communication step [t, t + dt] (``substeps`` equal sub-steps h): the structure
 motion is held, v_n(t) and u_n(t) + (tau - t) v_n(t). Over each sub-step the scattered input is modelled
-consistently with xi_s' = u_s: u_s constant at its sub-step-midpoint value u_m (the incident field
-sampled exactly there) and xi_s(tau) = xi_m + (tau - tau_m) u_m, so that for the structural part this is
-exactly the held motion and for the incident part the midpoint rule (second order). (Interpolating the
+consistently with xi_s' = u_s: u_s constant at u_m = v_n - (mean of the incident u_i over the sub-step,
+from the exact increment of its time integral xi_i) and xi_s(tau) = xi_m + (tau - tau_m) u_m (xi_m the
+exact midpoint value), so that for the structural part this is exactly the held motion and for the
+incident part second order, with the exact integral of u_i over every sub-step even when the front
+arrives inside it (a midpoint sample would miss up to half a sub-step of it, docs/daa.md §4.6). (Interpolating the
 structural part from the previous step instead would also save work, but a one-mode coupled analysis
 showed it destabilises daa2c for kappa lam ~ 1 when rho c dt/m > 1, so it is not done.) Modal equations
 are integrated exactly for this input (exponential integrator, no step limit). For daa2c the
@@ -43,7 +45,11 @@ non-commuting curvature damping c K (chi' - rho c^2 K u_s) (diagonal in physical
 symmetrically (Strang: half step of it with chi held, exactly; the modal part exactly; half step again).
 Both parts are non-expansive in the chi-energy norm when K >= 0 (convex body), so the scheme is stable
 for any step; panels with kappa < 0 make B locally expansive (exp(c |kappa| h / 2)) and are not covered.
-The output at t + dt uses the exact end values of u_s and xi_s (incident field sampled at t + dt).
+The output at t + dt uses the exact end value of xi_s and, for the incident field in p_inc and in
+u_s, its mean over the step (increments of its exact time integrals divided by dt): the load the
+structure holds over the step then carries exactly the incident impulse on every panel, wherever
+the front's arrival falls in the step (end samples gave each panel an impulse error up to P0 dt that
+does not cancel over the body: a residual rigid momentum, docs/daa.md §4.6).
 
 Cost per sub-step in dense N x N mat-vecs: daa1/daa2 two (the midpoint projection, the output), daa2c
 four (two midpoint projections, the cached B-flow matrix Q, the output), vma two, pwa none, whether or
@@ -215,7 +221,8 @@ class DAAFluid:
         m = self.mesh.n_cells
         p_inc, ui, xi_i = self._incident(float(t0))
         st = {"t": float(t0), "work": 0.0, "proj": {},
-              "us_end": -ui, "xi_end": -xi_i}                   # scattered input at the last step end
+              "us_end": -ui, "xi_end": -xi_i,                   # scattered input at the last step end
+              "imp_end": self._sampler.impulse(float(t0)), "xii_end": xi_i}   # incident integrals
         if self.order in ("daa1", "daa2", "daa2c"):
             st["y"] = np.zeros(m)                               # modal psi (daa1/daa2) or chi (daa2c)
             st["yd"] = np.zeros(m)                              # its rate; daa2c: B-flow pending by st["pending"]
@@ -231,7 +238,8 @@ class DAAFluid:
 
         Input over the step: the structure motion held, v_n(t) and u_n(t) + (tau - t) v_n(t); per
         sub-step u_s at its midpoint value and xi_s linear with slope u_s (module docstring). Afterwards
-        ``p``, ``p_inc``, ``p_sca``, ``cavitating``, ``work`` hold their values at t + dt."""
+        ``p``, ``p_inc``, ``p_sca``, ``cavitating``, ``work`` hold their values at t + dt (the incident
+        parts as means over the step, module docstring)."""
         if self._state is None:
             raise ValueError("step: call initialize() first")
         m = self.mesh.n_cells
@@ -260,14 +268,25 @@ class DAAFluid:
         if order in ("daa1", "daa2", "daa2c"):
             um = np.empty((k, m))                               # u_s, xi_s at the sub-step midpoints
             xim = np.empty((k, m))
-            for j in range(k):                                  # k analytic incident samples, O(m) each
+            xi_a = st["xii_end"]                                # incident xi_i at the sub-step start
+            for j in range(k):                                  # analytic incident samples, O(m) each
                 s = dt * (j + 0.5) / k
-                _, ui, xi_i = self._incident(t + s)
-                um[j] = vn - ui
+                _, _, xi_i = self._incident(t + s)
+                _, _, xi_b = self._incident(t + dt * (j + 1) / k)
+                # u_s held at the incident velocity's exact mean over the sub-step (not its midpoint
+                # sample): each panel's integral of u_s, hence its impulse, is exact (docs/daa.md §4.6)
+                um[j] = vn - (xi_b - xi_a) * (k / dt)
                 xim[j] = un + s * vn - xi_i
+                xi_a = xi_b
             getattr(self, "_advance_" + order)(um, xim, h)
-        pinc_end, ui, xi_i = self._incident(t + dt)             # exact end sample for the output
-        us_end = vn - ui
+        # output: the incident field's mean over the step (exact increments of its time integrals),
+        # the load the structure holds over the step, so that every panel receives exactly the
+        # incident impulse whatever the arrival time falls in the step (docs/daa.md §4.6)
+        _, _, xi_i = self._incident(t + dt)
+        imp = self._sampler.impulse(t + dt)
+        pinc_end = (imp - st["imp_end"]) / dt
+        us_end = vn - (xi_i - st["xii_end"]) / dt
+        st["imp_end"], st["xii_end"] = imp, xi_i
         xi_end = un + dt * vn - xi_i
         dudt = (us_end - st["us_end"]) / dt if order == "vma" else None   # backward difference
         p_prev = self.p

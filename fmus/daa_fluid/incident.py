@@ -319,7 +319,8 @@ class IncidentWave:
 
     def normal_sampler(self, x, n):
         """Fast repeated sampling at fixed points: returns ``sample(t) -> (p, u.n, d.n)`` for points
-        x (m, 3) and unit normals n (m, 3), equal to ``sample`` dotted with n. Arrival times, amplitudes
+        x (m, 3) and unit normals n (m, 3), equal to ``sample`` dotted with n; ``sample.impulse(t)``
+        is the pressure's time integral int p dt up to t (Pa s). Arrival times, amplitudes
         and direction cosines (also of the free-surface image) are computed once."""
         x = _points(x)
         n = np.asarray(n, dtype=float)
@@ -350,6 +351,15 @@ class IncidentWave:
                 un = un + en * speed
                 dn = dn + en * disp
             return p, un, dn
+
+        def impulse(t):
+            """int p dt (Pa s) from before the arrival to t, at every point (exact)."""
+            out = 0.0
+            for ta, P, th, en, sign, R in parts:
+                out = out + sign * hist.values(float(t) - ta, P, th)[1]
+            return out
+
+        sample.impulse = impulse
         return sample
 
     # ------------------------------------------------------------------ internals
