@@ -255,7 +255,10 @@ def test_substeps_equal_smaller_communication_steps(order):
     precision of the single-precision increments of the projections and the output (DAAFluid._project,
     _physical: ~1e-7 of the per-step changes, refreshed exactly every 50 steps, accumulated differently
     by the two runs). Measured max difference 1.0e-8 / 1.6e-9 / 1.3e-9 P0 (daa1 / daa2 / daa2c); one
-    step of 4 dt instead (the same input sampled once) is off by 0.11 / 0.065 / 0.053 P0."""
+    step of 4 dt instead (the same input sampled once) is off by 0.11 / 0.065 / 0.053 P0.
+    The incident parts of the output (p_inc and the rho c u_s term) are means over the
+    communication step (docs/daa.md §4.6): the sub-stepped run's are the means of the four short
+    steps' ones, the rest (the DAA state) is the end value either way."""
     mesh = sphere(1.0, 96, kind="quad")
     wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], P0, 3e-4, c=C, rho=RHO)
     z = np.zeros((96, 3))
@@ -263,11 +266,15 @@ def test_substeps_equal_smaller_communication_steps(order):
     f4 = DAAFluid(mesh, rho=RHO, c=C, order=order, wave=wave, substeps=4).assemble(operator=f1._bem)
     f1.initialize(0.0)
     f4.initialize(0.0)
+    rc = RHO * C
     for n in range(30):
+        incident = np.zeros(96)
         for j in range(4):
             f1.step((4 * n + j) * 1e-5, 1e-5, z, z)
+            incident += (f1.p_inc + rc * f1._state["us_end"]) / 4
         f4.step(4 * n * 1e-5, 4e-5, z, z)
-        np.testing.assert_allclose(f4.p, f1.p, rtol=0, atol=1e-7 * P0)
+        expected = f1.p - f1.p_inc - rc * f1._state["us_end"] + incident
+        np.testing.assert_allclose(f4.p, expected, rtol=0, atol=1e-7 * P0)
 
 
 @pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2c"])
