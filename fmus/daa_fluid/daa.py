@@ -237,7 +237,8 @@ class DAAFluid:
         """Advance from t to t + dt with element-centroid displacement u and velocity v (m, 3) at t.
 
         Input over the step: the structure motion held, v_n(t) and u_n(t) + (tau - t) v_n(t); per
-        sub-step u_s at its midpoint value and xi_s linear with slope u_s (module docstring). Afterwards
+        sub-step u_s with the incident velocity's sub-step mean and xi_s linear with slope u_s through
+        its midpoint value (module docstring). Afterwards
         ``p``, ``p_inc``, ``p_sca``, ``cavitating``, ``work`` hold their values at t + dt (the incident
         parts as means over the step, module docstring)."""
         if self._state is None:
@@ -266,7 +267,7 @@ class DAAFluid:
         h = _hkey(dt / k)                                       # sub-step, rounded to 12 digits
         order = self.order
         if order in ("daa1", "daa2", "daa2c"):
-            um = np.empty((k, m))                               # u_s, xi_s at the sub-step midpoints
+            um = np.empty((k, m))                               # u_s (sub-step means), xi_s (midpoints)
             xim = np.empty((k, m))
             xi_a = st["xii_end"]                                # incident xi_i at the sub-step start
             for j in range(k):                                  # analytic incident samples, O(m) each

@@ -21,6 +21,32 @@ wave much longer than the body. Variants (``--variants``, default all):
                                            [--end 4e-3] [--h 0.05] [--out DIR]
 
 Each run takes ~1-3 min of co-simulation on the 2-core development machine (implicit ~6 x).
+
+Measured (transverse case unless named; X* drift = slope of X*/X_lw after 1.5 ms):
+
+| mesh | variant | code | x_cm/X_lw - 1 at 2 / 4 ms | X*/X_lw - 1 at 2 / 4 ms | X* drift |
+|---|---|---|---|---|---|
+| shipped | base | incident end/midpoint samples | -1.85 / -3.76 % | -1.54 / -3.39 % | -0.91 %/ms |
+| shipped | longitudinal | same | +0.00 / -0.10 % | -0.04 / -0.11 % | |
+| 0.05 | base | same | +1.72 / +3.40 % | +1.98 / +3.71 % | +0.886 %/ms |
+| 0.05 | rigid | same | +1.98 / +3.73 % | (= x_cm) | +0.882 %/ms |
+| 0.05 | daa1 | same | +1.79 / +3.57 % | +2.06 / +3.80 % | +0.876 %/ms |
+| 0.05 | implicit | same | +1.73 / +3.39 % | +1.98 / +3.71 % | +0.886 %/ms |
+| 0.05 | dt05 | same | -1.34 / -2.72 % | -1.08 / -2.40 % | -0.639 %/ms |
+| 0.05 | base | output means only | +0.10 / +0.52 % | +0.36 / +0.83 % | +0.259 %/ms |
+| 0.05 | dt05 | output means only | -1.57 / -2.99 % | -1.32 / -2.68 % | -0.659 %/ms |
+| 0.05 | base | output + sub-step input means | -0.38 / -0.46 % | -0.12 / -0.15 % | +0.007 %/ms |
+| 0.05 | dt05 | output + sub-step input means | -0.32 / -0.41 % | -0.07 / -0.10 % | +0.007 %/ms |
+| shipped | base | output + sub-step input means | -0.41 / -0.48 % | -0.10 / -0.11 % | +0.007 %/ms |
+| shipped | longitudinal | output + sub-step input means | +0.03 / -0.00 % | -0.02 / -0.01 % | |
+
+The drift is a residual rigid momentum, not structural (rigid_body drifts the same), not the
+fluid order (daa1 = daa2), not the coupling (implicit = explicit to 3 digits), and it does not
+converge with dt (it changes sign): the incident field sampled at points in time gave each panel
+an impulse error up to P0 dt depending on where its front arrival fell in the step, and these do
+not cancel over the body (docs/daa.md §4.6). The fluid now uses exact step means of the incident
+field; x_cm stays within 0.5 % to 4 ms (its remaining swing is the elastic modes coupled to the
+translation by the added mass, which X* removes).
 """
 from __future__ import annotations
 
