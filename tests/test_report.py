@@ -155,7 +155,9 @@ def short_run(tmp_path_factory, fmu_cache):
     case = load_case("paper_5_2_transverse", output_dir=out)
     case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
                            "element_size": 0.05}
-    case.end, case.every, case.snapshots, case.plots = 60e-6, 5, (), False
+    # steps of 10 µs (rho c dt / m = 0.2, far inside the explicit limit) so that the shell, whose
+    # stable step on this coarse mesh is 8.5 µs, sub-steps
+    case.dt, case.end, case.every, case.snapshots, case.plots = 1e-5, 60e-6, 1, (), False
     return out, run_case(case, cache=fmu_cache, progress=False)
 
 
@@ -164,11 +166,14 @@ def test_summary_reports_diagnostics_and_rigid_motion(short_run):
     on_disk = json.loads((out / "summary.json").read_text())
     d = on_disk["diagnostics"]
     st, fl = d["structure"], d["fluid"]
-    # the shell's own figures: factor >= 1, a step below the communication step, the sub-steps
-    # it actually took in the last step = ceil(dt / dt_stable)
-    assert st["rotary_inertia_factor"] >= 1 and 0 < st["dt_stable"] < 1e-6
-    assert st["substeps_per_step"] == st["substeps_last_step"] == int(np.ceil(1e-6 / st["dt_stable"]))
-    assert (st["rotary_frequency_shift"] > report.ROTARY_SHIFT_WARN) == bool(d["warnings"])
+    # the shell's own figures (this mesh: factor 29.3, dt_stable 8.5 µs); the sub-steps it took
+    # in the last step are ceil(dt / dt_stable) = 2; the scaling shifts the 2-spacing flexural
+    # wave by 25 % (Mindlin, shell.rotary_frequency_shift), so the run warns
+    assert st["rotary_inertia_factor"] > 1 and 0 < st["dt_stable"] < 1e-5
+    assert st["substeps_per_step"] == st["substeps_last_step"] == int(np.ceil(1e-5 / st["dt_stable"]))
+    assert st["substeps_per_step"] >= 2
+    assert st["rotary_frequency_shift"] > report.ROTARY_SHIFT_WARN
+    assert len(d["warnings"]) == 1 and "rotary_scaling = 1" in d["warnings"][0]
     M = np.array(fl["added_mass"])
     mesh = capped_cylinder(1.2, 0.1, 0.05)
     assert np.allclose(M, _bem_added_mass(mesh)[0], rtol=1e-9, atol=1e-9 * M.max())
