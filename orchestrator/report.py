@@ -99,11 +99,16 @@ def format_diagnostics(summary: dict) -> str:
     d = summary.get("diagnostics") or {}
     st, fl = d.get("structure") or {}, d.get("fluid") or {}
     out = []
+    parts = []
     if st.get("dt_stable"):
-        out.append(f"  structure: stable step {st['dt_stable']:.3g} s, {st['substeps_per_step']} "
-                   f"sub-steps per communication step, rotary-inertia factor "
-                   f"{st['rotary_inertia_factor']:.3g} (flexural shift at 2 spacings "
-                   f"{100 * st['rotary_frequency_shift']:.2g} %)")
+        parts.append(f"stable step {st['dt_stable']:.3g} s, {st['substeps_per_step']} sub-steps per "
+                     "communication step")
+    if st.get("rotary_inertia_factor") is not None:
+        parts.append(f"rotary-inertia factor {st['rotary_inertia_factor']:.3g}")
+    if st.get("rotary_frequency_shift") is not None:
+        parts.append(f"flexural shift at 2 spacings {100 * st['rotary_frequency_shift']:.2g} %")
+    if parts:
+        out.append("  structure: " + ", ".join(parts))
     rb = summary.get("rigid_body")
     if rb:
         out.append("  rigid body (centre of mass) at the end: u = [" + ", ".join(

@@ -131,6 +131,12 @@ def test_diagnostics_of_units_without_the_optional_variables():
     d = report.unit_diagnostics(master, 1e-6, stream=err)
     assert d["warnings"] == [] and err.getvalue() == ""
     assert set(d["structure"].values()) == {None} and d["fluid"]["added_mass"] is None
+    assert report.format_diagnostics({"diagnostics": d}) == ""
+    # only a stable step: printed without the others
+    d = report.unit_diagnostics(SimpleNamespace(s=_FakeUnit({"dt_stable": 5e-7}), f=_FakeUnit({})),
+                                1e-6, stream=err)
+    assert report.format_diagnostics({"diagnostics": d}) == (
+        "  structure: stable step 5e-07 s, 2 sub-steps per communication step")
 
 
 def test_rotary_shift_warning_threshold():
