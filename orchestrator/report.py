@@ -66,12 +66,14 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
     warnings = []
     shift = st["rotary_frequency_shift"]
     if shift is not None and shift > ROTARY_SHIFT_WARN:
+        factor = st["rotary_inertia_factor"]
         warnings.append(
-            f"the structure's rotary-inertia scaling (factor {st['rotary_inertia_factor']:.3g}) "
+            "the structure's rotary-inertia scaling"
+            + (f" (factor {factor:.3g})" if factor is not None else "") + " "
             f"lowers the flexural frequency of the mesh's shortest waves (2 spacings) by "
             f"{100 * shift:.1f} % (> {100 * ROTARY_SHIFT_WARN:.0f} %; longer waves less, "
-            "docs/shell.md §9); set the structure parameter rotary_scaling = 1 for the physical "
-            "rotary inertia (a smaller stable step)")
+            "docs/shell.md §9); sph_shell: set the structure parameter rotary_scaling = 1 for the "
+            "physical rotary inertia (a smaller stable step)")
     for w in warnings:
         print(f"warning: {w}", file=stream)
     return {"structure": st, "fluid": fl, "warnings": warnings}
