@@ -258,13 +258,15 @@ class DAAFluid:
         h = _hkey(dt / k)                                       # sub-step, rounded to 12 digits
         order = self.order
         if order in ("daa1", "daa2", "daa2c"):
-            um = np.empty((k, m))                               # u_s, xi_s at the sub-step midpoints
+            um = np.empty((k, m))                               # u_s: its sub-step mean; xi_s: midpoint
             xim = np.empty((k, m))
-            for j in range(k):                                  # k analytic incident samples, O(m) each
-                s = dt * (j + 0.5) / k
-                _, ui, xi_i = self._incident(t + s)
-                um[j] = vn - ui
-                xim[j] = un + s * vn - xi_i
+            xi0 = un - self._incident(t)[2]                     # xi_s at the sub-step start
+            for j in range(k):                                  # k + 1 analytic incident samples, O(m) each
+                s = dt * (j + 1) / k
+                xi1 = un + s * vn - self._incident(t + s)[2]
+                um[j] = (xi1 - xi0) / (dt / k)                  # exact mean of u_s over the sub-step
+                xim[j] = 0.5 * (xi0 + xi1)
+                xi0 = xi1
             getattr(self, "_advance_" + order)(um, xim, h)
         pinc_end, ui, xi_i = self._incident(t + dt)             # exact end sample for the output
         us_end = vn - ui
