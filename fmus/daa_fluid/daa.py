@@ -33,9 +33,11 @@ that are actually integrated; none needs the structure's acceleration):
 
 Time integration over a communication step [t, t + dt] (``substeps`` equal sub-steps h): the structure
 motion is held, v_n(t) and u_n(t) + (tau - t) v_n(t). Over each sub-step the scattered input is modelled
-consistently with xi_s' = u_s: u_s constant at its sub-step-midpoint value u_m (the incident field
-sampled exactly there) and xi_s(tau) = xi_m + (tau - tau_m) u_m, so that for the structural part this is
-exactly the held motion and for the incident part the midpoint rule (second order). (Interpolating the
+consistently with xi_s' = u_s: u_s constant at its exact sub-step mean u_m = (xi_s(end) - xi_s(start))/h
+(the incident displacement sampled exactly at the sub-step ends) and xi_s linear between its exact end
+values, so that for the structural part this is exactly the held motion and for the incident part the
+mean (second order like the midpoint rule, and an incident jump inside a sub-step keeps its timing:
+docs/verification.md §3). (Interpolating the
 structural part from the previous step instead would also save work, but a one-mode coupled analysis
 showed it destabilises daa2c for kappa lam ~ 1 when rho c dt/m > 1, so it is not done.) Modal equations
 are integrated exactly for this input (exponential integrator, no step limit). For daa2c the
@@ -230,7 +232,7 @@ class DAAFluid:
         """Advance from t to t + dt with element-centroid displacement u and velocity v (m, 3) at t.
 
         Input over the step: the structure motion held, v_n(t) and u_n(t) + (tau - t) v_n(t); per
-        sub-step u_s at its midpoint value and xi_s linear with slope u_s (module docstring). Afterwards
+        sub-step u_s at its sub-step mean and xi_s linear with slope u_s (module docstring). Afterwards
         ``p``, ``p_inc``, ``p_sca``, ``cavitating``, ``work`` hold their values at t + dt."""
         if self._state is None:
             raise ValueError("step: call initialize() first")
