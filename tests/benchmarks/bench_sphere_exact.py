@@ -14,6 +14,7 @@ Each section takes a few minutes on 2 cores (BEM assembly dominates on the finer
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -32,7 +33,7 @@ from test_sphere_exact import (A, C, FLUID, P0, RHO, STEEL, THETA, WAVE, DAAFlui
 
 from fmus.daa_fluid.bem import cached_added_mass_operator  # noqa: E402
 
-OPS = Path("/tmp") / "undex_bench_sphere_ops"
+OPS = Path(os.environ.get("UNDEX_CACHE", Path.home() / ".cache" / "undex-cosim")) / "bench_sphere_ops"
 
 
 def op_for(mesh):
