@@ -301,3 +301,19 @@ def test_default_order_shell_x_cm(shell_run):
     ex = ref.solve(A, STEEL, order="exact", fluid=FLUID, wave=WAVE, t_end=4.0e-3, N=4)
     assert own.x[-1] == pytest.approx(ex.x[-1], rel=1e-3)
     assert abs(np.interp(1e-3, own.t, own.x) / np.interp(1e-3, ex.t, ex.x) - 1) > 0.01   # not exact early
+
+
+#: the unit's order whose sphere impedance is exact at n = 0 and n = 1 (issue 14.2), as the reference
+#: names it; rename here if the unit calls it otherwise
+N1_EXACT_ORDER = "cdaa2"
+
+
+@pytest.mark.skipif(N1_EXACT_ORDER not in UNIT_ORDERS, reason=f"the unit has no order {N1_EXACT_ORDER!r} yet")
+def test_n1_exact_order_shell_x_cm_exact(sphere384):
+    """With an order exact at n = 1 the coupled shell's x_cm is exact: within 1 % of the exact modal
+    x_cm over the last half of 1 ms (the reference's cdaa2 x_cm equals the exact one identically)."""
+    mesh, op = sphere384
+    T, _, X, _ = coupled_shell_run(mesh, op, N1_EXACT_ORDER, 2e-6, 1.0e-3)
+    ex = ref.solve(A, STEEL, order="exact", fluid=FLUID, wave=WAVE, t_end=1.0e-3, N=4)
+    late = T > 0.5e-3
+    assert np.abs(X[late] / np.interp(T[late], ex.t, ex.x) - 1).max() < 0.01
