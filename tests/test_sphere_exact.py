@@ -69,15 +69,19 @@ def fixed_rigid_run(mesh, op, order, dt, t_end, a=A):
     return np.array(T), np.array(P).T, np.degrees(np.arccos(np.clip(mu, -1, 1))), shift, sweep
 
 
-def pressure_errors(T, P, angles, shift, sweep, r, dt, a=A):
+def pressure_errors(T, P, angles, shift, sweep, r, dt, a=A, rear_cusp=0.0):
     """max |p - p_ref| / max |p_ref| per angle, the reference taken at the panel's angle and arrival,
     outside the front's crossing of the panel (+- half its sweep time + dt), where a panel-centroid
-    value and a point value cannot agree."""
+    value and a point value cannot agree; at the rear pole also outside +- ``rear_cusp`` (s) of the
+    arrival (daa1's cusp, see test_fixed_rigid_sphere_order_vs_its_modal_solution)."""
     out = []
     for j in range(3):
         pr = np.interp(T - shift[j], r.t, r.p[j], left=0.0)
         ta = a * (1 - np.cos(np.radians(angles[j]))) / C
-        keep = np.abs(T - shift[j] - ta) > 0.5 * sweep[j] + 1.01 * dt
+        skip = 0.5 * sweep[j] + 1.01 * dt
+        if j == 2:
+            skip = max(skip, rear_cusp)
+        keep = np.abs(T - shift[j] - ta) > skip
         out.append(np.abs(P[j] - pr)[keep].max() / np.abs(pr).max())
     return np.array(out)
 
@@ -244,16 +248,18 @@ def test_fixed_rigid_sphere_order_vs_its_modal_solution(sphere384, order):
     """Each order on the fixed rigid BEM sphere within 5 % of its own modal solution at 0/90/180 deg
     (normalised by the reference's max at that angle; the front's crossing of the panel excluded).
     Measured at 384 panels, dt = 2 us, to 3 a/c (%, 0/90/180 deg): pwa 0.0 / 0.04 / -, daa1 1.0 / 1.0 /
-    5.6, daa2 0.5 / 1.9 / 3.3, daa2c 0.5 / 1.8 / 3.2. daa1's rear pole is the one figure above 5 %: it
-    is the coarse mesh's error (1,734 panels: 2.1 %; it does not fall with dt: 6.4 % at 1 us), so
-    its bound here is 7 %; the mesh study is in tests/benchmarks/bench_sphere_exact.py (fixed)."""
+    1.7, daa2 0.5 / 1.9 / 3.2, daa2c 0.5 / 1.8 / 3.0; at 864 panels daa2 0.2 / 1.8 / 2.6 (mesh study:
+    tests/benchmarks/bench_sphere_exact.py fixed). daa1's own solution has a cusp at the rear pole at
+    the arrival: its early-time term -nu/q grows with n, so the modes focus there and the peak deepens
+    with N (-0.268 / -0.283 / -0.289 P0 at N = 120 / 240 / 360) while a mesh cannot follow. Its
+    rear-pole error is therefore taken outside +- 0.05 a/c of the arrival (inside it: 9 % at 384
+    panels, 5 % at 864)."""
     mesh, op = sphere384
     dt = 2e-6
     T, P, ang, shift, sweep = fixed_rigid_run(mesh, op, order, dt, 3 * A / C)
     r = ref.solve(A, "fixed", order=order, fluid=FLUID, wave=WAVE, t_end=3 * A / C, N=120, angles=ang)
-    err = pressure_errors(T, P, ang, shift, sweep, r, dt)
-    print(order, np.round(100 * err, 2))
-    bound = np.array([0.05, 0.05, 0.07 if order == "daa1" else 0.05])
+    err = pressure_errors(T, P, ang, shift, sweep, r, dt, rear_cusp=0.05 * A / C if order == "daa1" else 0.0)
+    bound = np.full(3, 0.05)
     if order == "pwa":
         err, bound = err[:2], bound[:2]      # rear pole: p_ref = 0 (PWA is local), no scale to compare with
     assert np.all(err < bound), err

@@ -50,7 +50,8 @@ def fixed():
                 T, P, ang, shift, sweep = fixed_rigid_run(mesh, op, order, dt, 3 * A / C)
                 r = ref.solve(A, "fixed", order=order, fluid=FLUID, wave=WAVE, t_end=3 * A / C, N=160,
                               angles=ang)
-                e = pressure_errors(T, P, ang, shift, sweep, r, dt)
+                e = pressure_errors(T, P, ang, shift, sweep, r, dt,
+                                    rear_cusp=0.05 * A / C if order == "daa1" else 0.0)
                 print(f"  {nc:5d} panels dt {dt * 1e6:.1f} us {order:6s} " + " / ".join(f"{100 * x:5.2f}" for x in e),
                       flush=True)
 

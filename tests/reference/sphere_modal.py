@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.polynomial import legendre as npleg
+from scipy.special import eval_legendre
 
 __all__ = ["ORDERS", "Fluid", "Wave", "RigidBody", "ShellSpec", "impedance", "incident_coefficients", "solve", "modal_matrices",
            "shell_frequencies", "membrane_frequencies"]
@@ -288,7 +289,7 @@ def solve(a, body="fixed", *, order="exact", fluid=Fluid(), wave=Wave(), angles=
         H, X = _compliance(n, s, a, body)
         pn = (pin - rho * c * z * uin) / (1.0 + rho * c * z * s * H)
         Wn = -H * pn
-        Pn = _legendre_at(n, mu)
+        Pn = eval_legendre(n, mu)
         sig = math.exp(-36.0 * (n / N) ** filter_order) if filter_order else 1.0
         rem_p += np.outer(sig * Pn, rho * c * (zloc - z) * uin + rho * c * z * s * Wn)
         W_sum += np.outer(Pn, Wn)
