@@ -52,8 +52,10 @@ def fixed():
                               angles=ang)
                 e = pressure_errors(T, P, ang, shift, sweep, r, dt,
                                     rear_cusp=0.05 * A / C if order == "daa1" else 0.0)
-                print(f"  {nc:5d} panels dt {dt * 1e6:.1f} us {order:6s} " + " / ".join(f"{100 * x:5.2f}" for x in e),
-                      flush=True)
+                txt = [f"{100 * x:5.2f}" for x in e]
+                if order == "pwa":
+                    txt[2] = "    -"            # rear pole: p_ref = 0 (PWA is local), nothing to normalise by
+                print(f"  {nc:5d} panels dt {dt * 1e6:.1f} us {order:6s} " + " / ".join(txt), flush=True)
 
 
 def shell():
