@@ -276,13 +276,13 @@ def test_default_order_shell_vs_exact(shell_run):
     w at 0/90/180 deg against the EXACT solution within the model error (daa2's own modal solution vs
     exact) + the discretization error of this coarse mesh, and against its own modal solution within
     that discretization error. Errors: max |w - w_ref| / max |w_ref| over 1 ms.
-    Measured (bench_sphere_exact.py, 386 particles, dt = 2 us): vs own model 8.0 / 17.0 / 2.6 %;
-    model vs exact 4.8 / 3.0 / 7.3 %; the mesh error falls with refinement (same bench). Bound: the
-    measured mesh error + 2 % of exact."""
+    Measured (bench_sphere_exact.py shell, dt = 2 us), vs own model: 8.2 / 17.1 / 2.6 % (386
+    particles), 4.5 / 7.5 / 1.4 % (866), 2.8 / 3.2 / 1.0 % (1,538); vs exact at 1,538: 6.2 / 5.3 / 7.7 %;
+    model vs exact 4.8 / 3.0 / 7.3 %. Bound: the 386-particle mesh error + 2 %."""
     T, W, X, _ = shell_run
     own = ref.solve(A, STEEL, order="daa2", fluid=FLUID, wave=WAVE, t_end=1.0e-3, N=80)
     ex = ref.solve(A, STEEL, order="exact", fluid=FLUID, wave=WAVE, t_end=1.0e-3, N=80)
-    mesh_err = np.array([0.08, 0.17, 0.026])
+    mesh_err = np.array([0.082, 0.171, 0.026])
     for j in range(3):
         e_own = history_error(T, W[j], own.t, own.w[j])
         e_ex = history_error(T, W[j], ex.t, ex.w[j])
@@ -294,7 +294,8 @@ def test_default_order_shell_vs_exact(shell_run):
 
 def test_default_order_shell_x_cm(shell_run):
     """x_cm (mass-weighted displacement along the wave) of the coupled shell within 1 % of daa2's own
-    modal solution over the last half of the 1 ms run (measured -0.09 % at 1 ms). daa2 is NOT exact at
+    modal solution over the last half of the 1 ms run (measured at 1 ms: -0.01 / +0.06 / +0.01 % with
+    386 / 866 / 1,538 particles). daa2 is NOT exact at
     n = 1 on the sphere (its impedance q(q+2)/(q^2+2q+4) against q(q+1)/(q^2+2q+2)), so against the
     exact x_cm it is 2.4 % high at 1 ms; its low-frequency limit (added mass) and the q^2 term are
     exact, so the final drift is: the reference's daa2 drift at 4 ms is within 0.1 % of exact."""
