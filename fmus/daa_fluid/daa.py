@@ -33,11 +33,11 @@ that are actually integrated; none needs the structure's acceleration):
 
 Time integration over a communication step [t, t + dt] (``substeps`` equal sub-steps h): the structure
 motion is held, v_n(t) and u_n(t) + (tau - t) v_n(t). Over each sub-step the scattered input is modelled
-consistently with xi_s' = u_s: u_s constant at u_m = v_n - (mean of the incident u_i over the sub-step,
-from the exact increment of its time integral xi_i) and xi_s(tau) = xi_m + (tau - tau_m) u_m (xi_m the
-exact midpoint value), so that for the structural part this is exactly the held motion and for the
-incident part second order, with the exact integral of u_i over every sub-step even when the front
-arrives inside it (a midpoint sample would miss up to half a sub-step of it, docs/daa.md §4.6). (Interpolating the
+consistently with xi_s' = u_s: u_s constant at its exact sub-step mean u_m = (xi_s(end) - xi_s(start))/h
+(the incident displacement sampled exactly at the sub-step ends) and xi_s linear between its exact end
+values, so that for the structural part this is exactly the held motion and for the incident part the
+mean (second order like the midpoint rule, and an incident jump inside a sub-step keeps its timing:
+docs/verification.md §3, docs/daa.md §4.6). (Interpolating the
 structural part from the previous step instead would also save work, but a one-mode coupled analysis
 showed it destabilises daa2c for kappa lam ~ 1 when rho c dt/m > 1, so it is not done.) Modal equations
 are integrated exactly for this input (exponential integrator, no step limit). For daa2c the
@@ -267,18 +267,15 @@ class DAAFluid:
         h = _hkey(dt / k)                                       # sub-step, rounded to 12 digits
         order = self.order
         if order in ("daa1", "daa2", "daa2c"):
-            um = np.empty((k, m))                               # u_s (sub-step means), xi_s (midpoints)
+            um = np.empty((k, m))                               # u_s: its sub-step mean; xi_s: midpoint
             xim = np.empty((k, m))
-            xi_a = st["xii_end"]                                # incident xi_i at the sub-step start
-            for j in range(k):                                  # analytic incident samples, O(m) each
-                s = dt * (j + 0.5) / k
-                _, _, xi_i = self._incident(t + s)
-                _, _, xi_b = self._incident(t + dt * (j + 1) / k)
-                # u_s held at the incident velocity's exact mean over the sub-step (not its midpoint
-                # sample): each panel's integral of u_s, hence its impulse, is exact (docs/daa.md §4.6)
-                um[j] = vn - (xi_b - xi_a) * (k / dt)
-                xim[j] = un + s * vn - xi_i
-                xi_a = xi_b
+            xi0 = un - self._incident(t)[2]                     # xi_s at the sub-step start
+            for j in range(k):                                  # k + 1 analytic incident samples, O(m) each
+                s = dt * (j + 1) / k
+                xi1 = un + s * vn - self._incident(t + s)[2]
+                um[j] = (xi1 - xi0) / (dt / k)                  # exact mean of u_s over the sub-step
+                xim[j] = 0.5 * (xi0 + xi1)
+                xi0 = xi1
             getattr(self, "_advance_" + order)(um, xim, h)
         # output: the incident field's mean over the step (exact increments of its time integrals),
         # the load the structure holds over the step, so that every panel receives exactly the
