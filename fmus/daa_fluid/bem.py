@@ -31,7 +31,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.spatial import cKDTree
 
-__all__ = ["panel_geometry", "triangle_rule", "assemble_GH", "polygon_inverse_r_integral",
+__all__ = ["panel_geometry", "triangle_rule", "assemble_GH", "near_field", "polygon_inverse_r_integral",
            "added_mass_operator", "cached_added_mass_operator", "BEMResult"]
 
 # Dunavant (1985) degree-5 7-point rule on the reference triangle: barycentric coordinates, weights (sum 1).
@@ -145,8 +145,24 @@ def assemble_GH(mesh, *, eta_far=4.0, eta_near=1.0, near_level=2, block_rows=Non
         G[i0:i1] = A[None, :] * inv_r
         H[i0:i1] = -np.einsum("jd,ijd->ij", av, d) * inv_r**3
     # near field: refined quadrature on the source panel for pairs with r < eta_far * d_j
+    ii, jj, g, h = near_field(geom, eta_far=eta_far, eta_near=eta_near, near_level=near_level)
+    G[ii, jj] = g
+    H[ii, jj] = h
+    diag = np.arange(N)
+    G[diag, diag] = polygon_inverse_r_integral(geom["vertices"], x, nrm)
+    H[diag, diag] = 2.0 * np.pi
+    return G, H
+
+
+def near_field(geom, *, eta_far=4.0, eta_near=1.0, near_level=2):
+    """The off-diagonal pairs (i, j) with r_ij < eta_far * d_j and their G_ij [m], H_ij [-] by the
+    refined source-panel quadrature of the module docstring (7 points per triangle, or on 4^near_level
+    sub-triangles below eta_near * d_j). Returns int arrays ii, jj and float arrays g, h (same length);
+    pairs farther out take the 1-point rule (``assemble_GH``; ``fast.py`` by the FMM)."""
+    x, diam = geom["x"], geom["diam"]
     tree = cKDTree(x)
     pairs = tree.query_pairs(eta_far * float(diam.max()), output_type="ndarray")
+    out = ([], [], [], [])
     if pairs.size:
         pi = np.concatenate([pairs[:, 0], pairs[:, 1]])
         pj = np.concatenate([pairs[:, 1], pairs[:, 0]])
@@ -159,12 +175,11 @@ def assemble_GH(mesh, *, eta_far=4.0, eta_near=1.0, near_level=2, block_rows=Non
                 a, b = ii[k0:k0 + chunk], jj[k0:k0 + chunk]
                 pts, ws, wv = _source_points(geom, b, level)
                 g, h = _kernels(x[a], pts, ws, wv)
-                G[a, b] = g
-                H[a, b] = h
-    diag = np.arange(N)
-    G[diag, diag] = polygon_inverse_r_integral(geom["vertices"], x, nrm)
-    H[diag, diag] = 2.0 * np.pi
-    return G, H
+                for lst, val in zip(out, (a, b, g, h)):
+                    lst.append(val)
+    if not out[0]:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0), np.zeros(0)
+    return tuple(np.concatenate(lst) for lst in out)
 
 
 class BEMResult:

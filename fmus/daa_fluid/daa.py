@@ -166,8 +166,8 @@ class DAAFluid:
         self.curvature = mean_curvature(mesh)
         m = mesh.n_cells
         if operator is not None:
-            if operator.lam.shape != (m,):
-                raise ValueError(f"operator: expected a BEMResult for {m} panels, got {operator.lam.shape[0]}")
+            if operator.Phi.shape[0] != m:     # dense (N modes) or reduced (fast.py: K <= N modes)
+                raise ValueError(f"operator: expected an operator for {m} panels, got {operator.Phi.shape[0]}")
             self._bem = operator
         elif self.order != "pwa" and self.operator_cache is not None:
             self._bem = cached_added_mass_operator(mesh, self.operator_cache)
@@ -217,8 +217,8 @@ class DAAFluid:
         st = {"t": float(t0), "work": 0.0, "proj": {},
               "us_end": -ui, "xi_end": -xi_i}                   # scattered input at the last step end
         if self.order in ("daa1", "daa2", "daa2c"):
-            st["y"] = np.zeros(m)                               # modal psi (daa1/daa2) or chi (daa2c)
-            st["yd"] = np.zeros(m)                              # its rate; daa2c: B-flow pending by st["pending"]
+            st["y"] = np.zeros(self._lam.size)                  # modal psi (daa1/daa2) or chi (daa2c)
+            st["yd"] = np.zeros(self._lam.size)                 # its rate; daa2c: B-flow pending by st["pending"]
             st["pending"] = 0.0
             st["chi"] = np.zeros(m)                             # physical psi or chi
         self._state = st
@@ -300,7 +300,7 @@ class DAAFluid:
         of the input (a body in steady motion is projected exactly), and cannot drift beyond
         _REFRESH of them. The record (last row, its projection, count) is part of the state."""
         rec = self._state["proj"].get(stream)
-        out = np.empty(W.shape)
+        out = np.empty((W.shape[0], self._lam.size))
         for j, w in enumerate(W):
             if rec is None or rec[2] >= _REFRESH:
                 g, count = self._modal(w[None])[0], 0
