@@ -1,5 +1,5 @@
 """Fast fluid operator: G, H mat-vecs by the fast multipole method, L = H^-1 G by GMRES, and a reduced
-A-orthonormal eigenbasis of L_s (the K largest eigenvalues) by Lanczos (docs/bem.md §6).
+A-orthonormal eigenbasis of L_s (the K largest eigenvalues) by Lanczos (docs/bem.md §7).
 
 Same discretization as bem.py (constant panels, centroid collocation, normals into the fluid):
 
@@ -24,7 +24,7 @@ The result (``ReducedOperator``) has the attributes daa.py reads from a bem.BEMR
 ``lam`` (K,) m ascending, ``Phi`` (N, K) with Phi^T A Phi = I, ``h_rowsum`` (N,). daa.py then integrates
 the K retained modes exactly, as in the dense case; the complement (modes with lam < lam[0]) carries no
 modal state, so it gets the early-time (plane-wave) limit p = rho c u_s of every order (daa2c: with its
-curvature term). docs/bem.md §6 gives the measured error of that truncation.
+curvature term). docs/bem.md §7 gives the measured error of that truncation.
 """
 from __future__ import annotations
 
@@ -144,6 +144,11 @@ class ReducedOperator:
     @property
     def nbytes(self):
         return self.A.nbytes + self.lam.nbytes + self.Phi.nbytes + self.h_rowsum.nbytes
+
+    @property
+    def S(self):
+        raise ValueError("the fast (reduced) fluid operator keeps K modes, not the N x N added-mass "
+                         "matrix S: use operator = 'dense' for it")
 
 
 def reduced_operator(mesh, *, modes=200, eps=1e-6, tol=None, check=True, **quad):

@@ -19,6 +19,7 @@ import numpy as np
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
 _daa = import_module(_pkg + ".daa_fluid.daa")
+_fast = import_module(_pkg + ".daa_fluid.fast")
 _incident = import_module(_pkg + ".daa_fluid.incident")
 IncidentWave = _incident.IncidentWave
 Param = _base.Param
@@ -57,6 +58,10 @@ class DAAFluidSlave(_base.UnitSlave):
         Param("gravity", 9.81, "m/s2", "gravity (hydrostatic pressure below the free surface)"),
         _base.flag("operator_cache", 1.0, "1 = reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
               "(default ~/.cache/undex-cosim/fmus/bem), 0 = always assemble"),
+        Param("operator", "dense", "", "fluid operator: dense (all modes, bem.py) | fast (FMM + the "
+              "fast_modes largest modes, fast.py; the rest at the plane-wave limit, docs/bem.md 7)",
+              kind="String", choices=("dense", "fast")),
+        Param("fast_modes", 400, "", "modes kept by operator = fast", kind="Integer"),
     )
 
     def _wave(self, rho, c):
@@ -108,5 +113,9 @@ class DAAFluidSlave(_base.UnitSlave):
             p_vapour=self.param("p_vapour") if self.param("cavitation") > 0.5 else None,
             p_atm=self.param("p_atm"), gravity=self.param("gravity"), free_surface=fs,
             operator_cache=self._operator_cache())
+        if self.param("operator") == "fast" and self.param("order") != "pwa":
+            cache, kw = self._operator_cache(), dict(modes=int(self.param("fast_modes")))
+            fluid.assemble(operator=_fast.reduced_operator(self.mesh, **kw) if cache is None
+                           else _fast.cached_reduced_operator(self.mesh, cache, **kw))
         fluid.initialize(0.0 if self._t0 is None else self._t0)
         return fluid

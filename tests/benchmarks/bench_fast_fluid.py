@@ -1,0 +1,185 @@
+"""Benchmark of the fast fluid operator (fmus/daa_fluid/fast.py): memory, set-up and step cost vs N,
+the FMM precision study and the truncation error of the reduced basis.
+
+    python tests/benchmarks/bench_fast_fluid.py                       # 2k / 8k panels
+    python tests/benchmarks/bench_fast_fluid.py --sizes 2000 8000 32000 50000   # the long one (run once)
+    python tests/benchmarks/bench_fast_fluid.py --study               # eps and K studies (dense refs)
+
+Per size (sphere a = 1, each size in its own process so that ru_maxrss is that size's peak):
+  near   FastGH set-up: the near-field quadrature (bem.near_field) + sparse matrices + the H-near LU;
+  fmm    one G and one H mat-vec (FMM eps + near correction), s;
+  L      one L = H^-1 G application by GMRES (and its FMM count);
+  eig    reduced_operator(modes=--eig-modes) measured where N <= --eig-max; for K modes estimated as
+         (FMM calls per mode, measured at the largest measured size) x K x (time per FMM at this N)
+         (assumes ARPACK's mat-vec count grows like K, as it does for a fixed ncv = 2K + 1);
+  step   one daa2 / daa2c communication step on an N x K basis (a random A-orthonormal Phi: the step's
+         cost does not depend on the values), median of 20 after 5 warm-up steps, moving wall;
+  rss    peak resident set (ru_maxrss) of the process, MB.
+Fitted exponents: slope of log(cost) vs log(N) over the measured sizes.
+Threads: 1 by default (--threads). On the shared 2-core machine (load ~12-16) multi-threaded OpenBLAS
+spin-waits: the N x K float32 mat-vecs of a step took 17x longer with 2 threads than with 1.
+"""
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def _rss_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def one_size(n_target, K, eps, eig_max, eig_modes, fmm_per_mode):
+    from fmus.daa_fluid import fast
+    from fmus.daa_fluid.daa import DAAFluid
+    from fmus.daa_fluid.incident import IncidentWave
+    from fmus.geometry.generators import sphere
+
+    mesh = sphere(1.0, n_target, kind="quad")
+    N = mesh.n_cells
+    out = {"N": N, "K": K, "eps": eps}
+    t0 = time.perf_counter()
+    op = fast.FastGH(mesh, eps=eps)
+    op._lu = fast.spla.splu(op.Hnear)
+    out["near_s"] = time.perf_counter() - t0
+    out["near_pairs"] = op.n_near
+    q = np.random.default_rng(0).normal(size=N)
+    t0 = time.perf_counter()
+    op.G(q)
+    op.H(q)
+    out["fmm_s"] = (time.perf_counter() - t0) / 2
+    c0 = op.n_fmm
+    t0 = time.perf_counter()
+    op.L(q)
+    out["L_s"] = time.perf_counter() - t0
+    out["L_fmm"] = op.n_fmm - c0
+    if N <= eig_max:
+        t0 = time.perf_counter()
+        red = fast.reduced_operator(mesh, modes=eig_modes, eps=eps)
+        out["eig_s"] = time.perf_counter() - t0
+        out["eig_fmm_per_mode"] = red.info["fmm_calls"] / eig_modes
+        fmm_per_mode = out["eig_fmm_per_mode"]
+        del red
+    out["eig_s_estimated"] = fmm_per_mode * K * out["fmm_s"]
+    A = mesh.cell_areas()
+    Qm, _ = np.linalg.qr(np.random.default_rng(1).normal(size=(N, K)))
+    Phi = Qm / np.sqrt(A)[:, None]                              # A-orthonormal, random
+    lam = np.sort(np.random.default_rng(2).uniform(0.05, 1.0, K))
+    red = fast.ReducedOperator(A, lam, Phi, np.full(N, 4 * np.pi))
+    del op
+    wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], 1e6, 1e-3, c=1500.0, rho=1000.0)
+    rng = np.random.default_rng(3)
+    for order in ("daa2", "daa2c"):
+        f = DAAFluid(mesh, rho=1000.0, c=1500.0, order=order, wave=wave).assemble(operator=red).initialize(0.0)
+        u = np.zeros((N, 3))
+        vs = [1e-2 * rng.normal(size=(N, 3)) for _ in range(4)]
+        times = []
+        for i in range(25):
+            t0 = time.perf_counter()
+            f.step(i * 1e-6, 1e-6, u, vs[i % 4])
+            if i >= 5:
+                times.append(time.perf_counter() - t0)
+        out[f"step_{order}_ms"] = 1e3 * float(np.median(times))
+    out["rss_mb"] = _rss_mb()
+    return out
+
+
+def study():
+    """FMM precision study (216 panels, K = 16) and truncation error vs K (dense, ~1000 panels)."""
+    from fmus.daa_fluid import bem, fast
+    from fmus.daa_fluid.daa import DAAFluid
+    from fmus.daa_fluid.incident import IncidentWave
+    from fmus.geometry.generators import sphere
+
+    m = sphere(1.0, 216, kind="quad")
+    d = bem.added_mass_operator(m)
+    print("eps study: 216-panel sphere, K = 16: max |lam - lam_dense| / lam_max, FMM calls, s")
+    for eps in (1e-4, 1e-5, 1e-6):
+        t0 = time.perf_counter()
+        r = fast.reduced_operator(m, modes=16, eps=eps)
+        print(f"  eps {eps:.0e}: {np.abs(r.lam - d.lam[-16:]).max() / d.lam.max():.2e}  "
+              f"{r.info['fmm_calls']} FMM  {time.perf_counter() - t0:.1f} s", flush=True)
+    m = sphere(1.0, 1000, kind="quad")
+    N = m.n_cells
+    d = bem.added_mass_operator(m)
+    wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], 1e6, 1e-4, c=1500.0, rho=1000.0)
+
+    def run(o, order, nst=400, dt=2e-6):
+        f = DAAFluid(m, rho=1000.0, c=1500.0, order=order, wave=wave).assemble(operator=o).initialize(0.0)
+        u, v, out = np.zeros((N, 3)), np.zeros((N, 3)), []
+        for i in range(nst):
+            v[:, 0] = 0.2 * min(1.0, i * dt / 2e-4)
+            f.step(i * dt, dt, u, v)
+            u[:, 0] += v[:, 0] * dt
+            out.append(f.p_sca.copy())
+        return np.array(out)
+
+    print(f"truncation study: {N}-panel sphere, plane step wave P0 = 1 MPa, theta = 0.1 ms + rigid ramp, "
+          f"0.8 ms; max |p_s - p_s,dense| / max |p_s,dense| over panels and steps")
+    for order in ("daa2", "daa2c"):
+        ref = run(d, order)
+        pk = np.abs(ref).max()
+        for K in (50, 100, 200, 400, 800):
+            tr = bem.BEMResult(d.A, None, d.lam[-K:], d.Phi[:, -K:], d.h_rowsum)
+            e_pwa = np.abs(run(tr, order) - ref).max() / pk
+            lam = d.lam.copy()
+            lam[:-K] = lam[:-K].mean()           # complement by the same order with one scalar lam_c
+            e_sc = np.abs(run(bem.BEMResult(d.A, None, lam, d.Phi, d.h_rowsum), order) - ref).max() / pk
+            print(f"  {order} K {K:4d} (lam_K = {d.lam[-K]:.3f} a): complement plane-wave {e_pwa:.2e}, "
+                  f"complement scalar-lam_c (mean) {e_sc:.2e}", flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[2000, 8000])
+    ap.add_argument("--modes", type=int, default=400)
+    ap.add_argument("--eps", type=float, default=1e-5)
+    ap.add_argument("--eig-max", type=int, default=2500, help="largest N whose eigensolve is run")
+    ap.add_argument("--eig-modes", type=int, default=50, help="modes of the measured eigensolve")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="OMP/OpenBLAS threads of the measured process (0: leave the environment's)")
+    ap.add_argument("--study", action="store_true")
+    ap.add_argument("--one", type=str, default=None, help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.one:
+        print(json.dumps(one_size(**json.loads(a.one))), flush=True)
+        return
+    if a.study:
+        study()
+        return
+    rows, fpm = [], None
+    for n in a.sizes:
+        arg = json.dumps({"n_target": n, "K": min(a.modes, n // 2), "eps": a.eps, "eig_max": a.eig_max,
+                          "eig_modes": a.eig_modes, "fmm_per_mode": fpm or 0.0})
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
+        if a.threads:
+            env.update(OMP_NUM_THREADS=str(a.threads), OPENBLAS_NUM_THREADS=str(a.threads))
+        res = subprocess.run([sys.executable, __file__, "--one", arg], capture_output=True, text=True, env=env)
+        if res.returncode != 0:
+            print(f"N ~ {n}: failed (rc {res.returncode})\n{res.stderr[-2000:]}", flush=True)
+            break
+        r = json.loads(res.stdout.strip().splitlines()[-1])
+        fpm = r.get("eig_fmm_per_mode", fpm)
+        rows.append(r)
+        eig = (f"{r['eig_s']:.0f} s for {a.eig_modes} modes, " if "eig_s" in r else "") + \
+            f"~{r['eig_s_estimated']:.0f} s for {r['K']} (est.)"
+        print(f"N {r['N']:6d} K {r['K']}: near {r['near_s']:.1f} s ({r['near_pairs']} pairs), FMM mat-vec "
+              f"{r['fmm_s']:.2f} s, L {r['L_s']:.2f} s ({r['L_fmm']} FMM), eig {eig}, step daa2 "
+              f"{r['step_daa2_ms']:.1f} ms, daa2c {r['step_daa2c_ms']:.1f} ms, RSS {r['rss_mb']:.0f} MB",
+              flush=True)
+    if len(rows) >= 2:
+        N = np.log([r["N"] for r in rows])
+        for key in ("near_s", "fmm_s", "L_s", "step_daa2_ms", "step_daa2c_ms", "rss_mb"):
+            slope = np.polyfit(N, np.log([r[key] for r in rows]), 1)[0]
+            print(f"fitted exponent of {key}: N^{slope:.2f}")
+
+
+if __name__ == "__main__":
+    main()
