@@ -129,7 +129,7 @@ def assemble_GH(mesh, *, eta_far=4.0, eta_near=1.0, near_level=2, block_rows=Non
     if not (eta_far >= eta_near >= 0):
         raise ValueError(f"eta_far, eta_near: expected eta_far >= eta_near >= 0, got {eta_far}, {eta_near}")
     geom = panel_geometry(mesh) if geom is None else geom
-    x, A, nrm, diam = geom["x"], geom["A"], geom["n"], geom["diam"]
+    x, A, nrm = geom["x"], geom["A"], geom["n"]
     N = x.shape[0]
     av = geom["area_vec"].sum(axis=1)                    # cell area vectors (N, 3)
     G = np.empty((N, N))
@@ -212,12 +212,7 @@ def added_mass_operator(mesh, *, check=True, **quad):
     G, H = assemble_GH(mesh, geom=geom, **quad)
     h_rowsum = H.sum(axis=1)
     if check:
-        dev = np.abs(h_rowsum - 4 * np.pi).max() / (4 * np.pi)
-        if not dev < 0.25:
-            raise ValueError(
-                f"mesh {mesh.name!r}: closed-surface identity sum_j H_ij = 4 pi violated (max relative "
-                f"deviation {dev:.3g}; mean row sum {h_rowsum.mean():.4g}): normals must point out of the "
-                f"body into the fluid (reversed orientation gives about 0) and the surface must be closed")
+        check_row_sums(mesh, h_rowsum)
     lu = sla.lu_factor(H, overwrite_a=True, check_finite=False)
     del H
     L = sla.lu_solve(lu, G, overwrite_b=True, check_finite=False)    # L = H^-1 G  (in G's memory)
@@ -233,16 +228,32 @@ def added_mass_operator(mesh, *, check=True, **quad):
     Phi = V * w[:, None]                                             # A-orthonormal eigenvectors
     res = BEMResult(A, S, lam, Phi, h_rowsum)
     if check:
-        if not lam[0] > 0:
-            raise ValueError(
-                f"mesh {mesh.name!r}: the added-mass operator has non-positive eigenvalues (min {lam[0]:.3g} m): "
-                f"normals must point into the fluid (out of the body); check the orientation")
+        check_eigenvalues(mesh, lam)
         nrm = geom["n"]
         m_rigid = np.einsum("id,ij,jd->d", nrm, S, nrm)
         if not np.all(m_rigid > 0):
             raise ValueError(f"mesh {mesh.name!r}: rigid-body added masses/rho {m_rigid} m^3 not positive: "
                              f"normals must point into the fluid")
     return res
+
+
+def check_row_sums(mesh, h_rowsum):
+    """Raise ValueError unless every sum_j H_ij is within 25 % of 4 pi (closed surface, normals into the
+    fluid; a reversed orientation gives about 0)."""
+    dev = np.abs(h_rowsum - 4 * np.pi).max() / (4 * np.pi)
+    if not dev < 0.25:
+        raise ValueError(
+            f"mesh {mesh.name!r}: closed-surface identity sum_j H_ij = 4 pi violated (max relative "
+            f"deviation {dev:.3g}; mean row sum {h_rowsum.mean():.4g}): normals must point out of the "
+            f"body into the fluid (reversed orientation gives about 0) and the surface must be closed")
+
+
+def check_eigenvalues(mesh, lam):
+    """Raise ValueError unless the smallest of the eigenvalues ``lam`` (ascending, m) is positive."""
+    if not lam[0] > 0:
+        raise ValueError(
+            f"mesh {mesh.name!r}: the added-mass operator has non-positive eigenvalues (min {lam[0]:.3g} m): "
+            f"normals must point into the fluid (out of the body); check the orientation")
 
 
 def _symmetrize_inplace(S, block=512):
@@ -277,25 +288,40 @@ def cached_added_mass_operator(mesh, folder, *, max_bytes=1 << 30, keep=4, max_t
     stored; of the others the most recently used are kept, at most ``keep`` files and
     ``max_total`` bytes (the newest always). A missing, unreadable or mismatched file is
     recomputed; an unwritable folder only costs the recomputation next time."""
-    path = Path(folder) / f"bem-{operator_key(mesh, **quad)}.npz"
     n = mesh.n_cells
+    return npz_cached(Path(folder) / f"bem-{operator_key(mesh, **quad)}.npz", _ARRAYS,
+                      lambda arrs: (lambda r: r if r.lam.shape == (n,) and r.Phi.shape == (n, n) else None)(
+                          BEMResult(*arrs)),
+                      lambda: added_mass_operator(mesh, **quad),
+                      max_bytes=max_bytes, keep=keep, max_total=max_total)
+
+
+def npz_cached(path, names, load, compute, *, max_bytes=1 << 30, keep=4, max_total=2 << 30):
+    """An operator through the on-disk cache file ``path`` (.npz of the attributes ``names``, no pickle).
+    ``load(arrays)`` returns the result from the stored arrays or None when they do not fit; ``compute()``
+    makes it. Results above ``max_bytes`` are not stored; of the files with path's prefix (up to the first
+    '-') in its folder the most recently used are kept, at most ``keep`` and ``max_total`` bytes (the
+    newest always). A missing, unreadable or mismatched file is recomputed; an unwritable folder only
+    costs the recomputation next time."""
+    path = Path(path)
     try:
         with np.load(path) as z:
-            res = BEMResult(*(z[k] for k in _ARRAYS))
-        if res.lam.shape == (n,) and res.Phi.shape == (n, n):
+            res = load([z[k] for k in names])
+        if res is not None:
             os.utime(path)
             return res
     except Exception:    # missing, truncated, corrupted (zipfile, pickle-free npz): recompute
         pass
-    res = added_mass_operator(mesh, **quad)
+    res = compute()
     if res.nbytes <= max_bytes:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_name(f".{path.name}.{os.getpid()}.{time.time_ns()}.tmp")
             with open(tmp, "wb") as fh:
-                np.savez(fh, **{k: getattr(res, k) for k in _ARRAYS})
+                np.savez(fh, **{k: getattr(res, k) for k in names})
             os.replace(tmp, path)
-            files = sorted(path.parent.glob("bem-*.npz"), key=lambda q: q.stat().st_mtime, reverse=True)
+            prefix = path.name.split("-")[0]
+            files = sorted(path.parent.glob(f"{prefix}-*.npz"), key=lambda q: q.stat().st_mtime, reverse=True)
             total = 0
             for i, q in enumerate(files):
                 total += q.stat().st_size

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 from pathlib import Path
 
@@ -164,12 +163,7 @@ def reduced_operator(mesh, *, modes=200, eps=1e-6, tol=None, check=True, **quad)
         raise ValueError(f"modes: expected 1 <= modes <= N - 2 = {N - 2} for mesh {mesh.name!r}, got {modes!r}")
     h_rowsum = op.h_rowsum()
     if check:
-        dev = np.abs(h_rowsum - 4 * np.pi).max() / (4 * np.pi)
-        if not dev < 0.25:
-            raise ValueError(
-                f"mesh {mesh.name!r}: closed-surface identity sum_j H_ij = 4 pi violated (max relative "
-                f"deviation {dev:.3g}): normals must point out of the body into the fluid and the surface "
-                f"must be closed")
+        bem.check_row_sums(mesh, h_rowsum)
     A = op.A
     sa, isa = np.sqrt(A), 1.0 / np.sqrt(A)
 
@@ -183,9 +177,8 @@ def reduced_operator(mesh, *, modes=200, eps=1e-6, tol=None, check=True, **quad)
     order = np.argsort(lam)
     lam, V = lam[order], V[:, order]
     Phi = V * isa[:, None]
-    if check and not lam[0] > 0:
-        raise ValueError(f"mesh {mesh.name!r}: the added-mass operator has non-positive eigenvalues "
-                         f"(min {lam[0]:.3g} m): normals must point into the fluid")
+    if check:
+        bem.check_eigenvalues(mesh, lam)
     info = {"modes": K, "eps": eps, "fmm_calls": op.n_fmm, "near_pairs": op.n_near,
             "seconds": time.perf_counter() - t0}
     return ReducedOperator(A, lam, Phi, h_rowsum, info)
@@ -205,28 +198,14 @@ def operator_key(mesh, **params) -> str:
 
 
 def cached_reduced_operator(mesh, folder, **params):
-    """``reduced_operator(mesh, **params)`` through ``folder``/fast-<key>.npz (8 N K bytes; the newest
-    4 kept). A missing or unreadable file is recomputed; an unwritable folder only costs the
-    recomputation next time."""
+    """``reduced_operator(mesh, **params)`` through ``folder``/fast-<key>.npz (8 N K bytes: 160 MB at
+    N = 50,000, K = 400), by ``bem.npz_cached`` (the 4 most recently used kept, at most 16 GiB)."""
+    n = mesh.n_cells
+
+    def load(arrs):
+        r = ReducedOperator(*arrs, info={"cached": str(path)})
+        return r if r.Phi.shape[0] == n and r.Phi.shape[1] == r.lam.size else None
+
     path = Path(folder) / f"fast-{operator_key(mesh, **params)}.npz"
-    try:
-        with np.load(path) as z:
-            res = ReducedOperator(*(z[k] for k in _ARRAYS), info={"cached": str(path)})
-        if res.Phi.shape[0] == mesh.n_cells and res.Phi.shape[1] == res.lam.size:
-            os.utime(path)
-            return res
-    except Exception:     # missing, truncated, corrupted: recompute
-        pass
-    res = reduced_operator(mesh, **params)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.{time.time_ns()}.tmp")
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **{k: getattr(res, k) for k in _ARRAYS})
-        os.replace(tmp, path)
-        files = sorted(path.parent.glob("fast-*.npz"), key=lambda q: q.stat().st_mtime, reverse=True)
-        for q in files[4:]:
-            q.unlink(missing_ok=True)
-    except OSError:
-        pass
-    return res
+    return bem.npz_cached(path, _ARRAYS, load, lambda: reduced_operator(mesh, **params),
+                          max_bytes=8 << 30, keep=4, max_total=16 << 30)
