@@ -23,8 +23,8 @@ application = two GMRES solves).
 The result (``ReducedOperator``) has the attributes daa.py reads from a bem.BEMResult: ``A`` (N,) m2,
 ``lam`` (K,) m ascending, ``Phi`` (N, K) with Phi^T A Phi = I, ``h_rowsum`` (N,). daa.py then integrates
 the K retained modes exactly, as in the dense case; the complement (modes with lam < lam[0]) carries no
-modal state, so it gets the early-time (plane-wave) limit p = rho c u_s of every order (daa2c: with its
-curvature term). docs/bem.md §7 gives the measured error of that truncation.
+modal state, so it gets the early-time (plane-wave) limit p = rho c u_s of the daa orders (daa2c: with
+its curvature term) and no pressure under vma. docs/bem.md §7 gives the measured error of that truncation.
 """
 from __future__ import annotations
 
@@ -160,7 +160,7 @@ def reduced_operator(mesh, *, modes=200, eps=1e-6, tol=None, check=True, **quad)
     N = op.N
     K = int(modes)
     if not 1 <= K <= N - 2:
-        raise ValueError(f"modes: expected 1 <= modes <= N - 2 = {N - 2} for mesh {mesh.name!r}, got {modes!r}")
+        raise ValueError(f"modes (fluid parameter fast_modes): expected 1 <= modes <= N - 2 = {N - 2} for mesh {mesh.name!r}, got {modes!r}")
     h_rowsum = op.h_rowsum()
     if check:
         bem.check_row_sums(mesh, h_rowsum)
