@@ -15,8 +15,9 @@ applied to a vector.
 Transposes (for S = 1/2 (A L + L^T A)): (G^T q)_i = A_i sum_j q_j / r_ij (far) = A_i FMM(charges q),
 (H^T q)_i = a_i . sum_j q_j (x_i - x_j) / r_ij^3 (far) = -a_i . FMM-gradient(charges q), plus C^T.
 
-H (second kind, 2 pi I + compact) is solved by GMRES with the sparse LU of the near-field H (C_H with the
-diagonal, scipy.sparse.linalg.splu) as preconditioner. The eigenpairs of the A-symmetric L_s = A^-1 S
+H (second kind, 2 pi I + compact) is solved by GMRES with the incomplete LU of the near-field H (C_H with
+the diagonal; scipy.sparse.linalg.spilu, drop_tol 1e-3, fill factor 2) as preconditioner. The
+eigenpairs of the A-symmetric L_s = A^-1 S
 come from ARPACK (scipy.sparse.linalg.eigsh) on A^-1/2 S A^-1/2 (each mat-vec: one L and one L^T
 application = two GMRES solves).
 
@@ -108,8 +109,8 @@ class FastGH:
         return -_4PI * np.einsum("id,di->i", self.av, grad) + self.CH.T @ q
 
     def _solve(self, apply, b, trans, x0, rtol):
-        if self._lu is None:
-            self._lu = spla.splu(self.Hnear)
+        if self._lu is None:     # incomplete LU: the complete one fills in superlinearly (47 s at 8k panels)
+            self._lu = spla.spilu(self.Hnear, drop_tol=1e-3, fill_factor=2)
         N = self.N
         op = spla.LinearOperator((N, N), matvec=apply, dtype=float)
         M = spla.LinearOperator((N, N), matvec=lambda r: self._lu.solve(r, trans=trans), dtype=float)

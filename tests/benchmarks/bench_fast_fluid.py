@@ -6,7 +6,8 @@ the FMM precision study and the truncation error of the reduced basis.
     python tests/benchmarks/bench_fast_fluid.py --study               # eps and K studies (dense refs)
 
 Per size (sphere a = 1, each size in its own process so that ru_maxrss is that size's peak):
-  near   FastGH set-up: the near-field quadrature (bem.near_field) + sparse matrices + the H-near LU;
+  near   FastGH set-up: the near-field quadrature (bem.near_field) + sparse matrices + the H-near ILU
+         (and one L solve);
   fmm    one G and one H mat-vec (FMM eps + near correction), s;
   L      one L = H^-1 G application by GMRES (and its FMM count);
   eig    reduced_operator(modes=--eig-modes) measured where N <= --eig-max; for K modes estimated as
@@ -47,7 +48,7 @@ def one_size(n_target, K, eps, eig_max, eig_modes, fmm_per_mode):
     out = {"N": N, "K": K, "eps": eps}
     t0 = time.perf_counter()
     op = fast.FastGH(mesh, eps=eps)
-    op._lu = fast.spla.splu(op.Hnear)
+    op.L(np.ones(N))                                            # builds the preconditioner
     out["near_s"] = time.perf_counter() - t0
     out["near_pairs"] = op.n_near
     q = np.random.default_rng(0).normal(size=N)
@@ -145,6 +146,8 @@ def main():
     ap.add_argument("--eig-modes", type=int, default=50, help="modes of the measured eigensolve")
     ap.add_argument("--threads", type=int, default=1,
                     help="OMP/OpenBLAS threads of the measured process (0: leave the environment's)")
+    ap.add_argument("--fmm-per-mode", type=float, default=None,
+                    help="FMM calls per mode for the estimate when no size runs the eigensolve")
     ap.add_argument("--study", action="store_true")
     ap.add_argument("--one", type=str, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -154,7 +157,7 @@ def main():
     if a.study:
         study()
         return
-    rows, fpm = [], None
+    rows, fpm = [], a.fmm_per_mode
     for n in a.sizes:
         arg = json.dumps({"n_target": n, "K": min(a.modes, n // 2), "eps": a.eps, "eig_max": a.eig_max,
                           "eig_modes": a.eig_modes, "fmm_per_mode": fpm or 0.0})
