@@ -17,9 +17,8 @@ Transposes (for S = 1/2 (A L + L^T A)): (G^T q)_i = A_i sum_j q_j / r_ij (far) =
 
 H (second kind, 2 pi I + compact) is solved by GMRES with the incomplete LU of the near-field H (C_H with
 the diagonal; scipy.sparse.linalg.spilu, drop_tol 1e-3, fill factor 2) as preconditioner. The
-eigenpairs of the A-symmetric L_s = A^-1 S
-come from ARPACK (scipy.sparse.linalg.eigsh) on A^-1/2 S A^-1/2 (each mat-vec: one L and one L^T
-application = two GMRES solves).
+eigenpairs of the A-symmetric L_s = A^-1 S come from ARPACK (scipy.sparse.linalg.eigsh) on
+A^-1/2 S A^-1/2 (each mat-vec: one L and one L^T application = two GMRES solves).
 
 The result (``ReducedOperator``) has the attributes daa.py reads from a bem.BEMResult: ``A`` (N,) m2,
 ``lam`` (K,) m ascending, ``Phi`` (N, K) with Phi^T A Phi = I, ``h_rowsum`` (N,). daa.py then integrates
