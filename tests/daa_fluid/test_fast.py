@@ -73,8 +73,8 @@ def test_daa_on_reduced_basis_equals_dense_truncation(small_sphere, order):
     """daa.py integrates the K fast modes exactly as the K largest dense modes: a rigid-translation step
     response (wave far away) from the fast operator equals the one from the dense eigenbasis truncated to
     the same K modes to 1e-4 of peak (eigenvector error ~ eps). The truncation itself (complement at its
-    plane-wave limit) costs 0.9-1.0 % of peak for daa1/daa2, 5.6 % for daa2c here vs the full dense
-    operator (docs/bem.md §7): measured, not asserted."""
+    plane-wave limit) is measured, not asserted: vs the full dense operator, over 300 steps of the same
+    motion, 0.9-1.0 % of peak for daa1/daa2 and 5.6 % for daa2c (docs/bem.md §7)."""
     m, _, _, dense, red = small_sphere
     trunc = bem.BEMResult(dense.A, None, dense.lam[-K:], dense.Phi[:, -K:], dense.h_rowsum)
     wave = IncidentWave.plane([1.0, 0, 0], [-100.0, 0, 0], 1e6, 1e-4, c=1500.0, rho=1000.0)
