@@ -22,8 +22,8 @@ def rigid_weights(master) -> tuple[np.ndarray, str]:
     mass m_area * area (kg) where the structure exposes a finite m_area, else the area (a uniform
     surface density; a fixed body's m_area is infinite, and it does not move)."""
     area = np.asarray(master.As, float)
-    if master.s.has("m_area"):
-        m = np.asarray(master.s.get("m_area"), float) * area
+    if master.structure.has("m_area"):
+        m = np.asarray(master.structure.get("m_area"), float) * area
         if np.all(np.isfinite(m)) and m.sum() > 0:
             return m / m.sum(), "m_area*area"
     return area / area.sum(), "area"
@@ -46,7 +46,7 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
     rotary_frequency_shift; ``fluid``: added_mass (6 x 6, translations then rotations about
     ``added_mass_origin``, the wet surface's area centroid; kg, kg m, kg m2) and its translational
     diagonal; None for what a unit does not expose. ``warnings``: printed to ``stream`` as well."""
-    s, f = master.s, master.f
+    s, f = master.structure, master.fluid
     st = {"rotary_inertia_factor": _scalar(s, "rotary_inertia_factor"),
           "dt_stable": _scalar(s, "dt_stable"), "rotary_frequency_shift":
           _scalar(s, "rotary_frequency_shift"), "substeps_per_step": None}
@@ -87,9 +87,9 @@ def final_diagnostics(master, diagnostics, steps: int):
         return None
     st = diagnostics["structure"]
     st["substeps_last_step"] = None
-    if steps > 0 and master.s.has("n_substeps"):
+    if steps > 0 and master.structure.has("n_substeps"):
         try:     # a unit that failed may refuse further calls; the run reports that failure
-            st["substeps_last_step"] = int(master.s.get("n_substeps")[0])
+            st["substeps_last_step"] = int(master.structure.get("n_substeps")[0])
         except Exception as exc:
             st["note"] = f"n_substeps not read: {type(exc).__name__}: {exc}"
     return diagnostics

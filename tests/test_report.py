@@ -126,14 +126,14 @@ class _FakeUnit:
 
 def test_diagnostics_of_units_without_the_optional_variables():
     """A third-party pair exposing none of them: every figure None, no warning, nothing printed."""
-    master = SimpleNamespace(s=_FakeUnit({}), f=_FakeUnit({}), Af=np.ones(2), xf=np.zeros((2, 3)))
+    master = SimpleNamespace(structure=_FakeUnit({}), fluid=_FakeUnit({}), Af=np.ones(2), xf=np.zeros((2, 3)))
     err = io.StringIO()
     d = report.unit_diagnostics(master, 1e-6, stream=err)
     assert d["warnings"] == [] and err.getvalue() == ""
     assert set(d["structure"].values()) == {None} and d["fluid"]["added_mass"] is None
     assert report.format_diagnostics({"diagnostics": d}) == ""
     # only a stable step: printed without the others
-    d = report.unit_diagnostics(SimpleNamespace(s=_FakeUnit({"dt_stable": 5e-7}), f=_FakeUnit({})),
+    d = report.unit_diagnostics(SimpleNamespace(structure=_FakeUnit({"dt_stable": 5e-7}), fluid=_FakeUnit({})),
                                 1e-6, stream=err)
     assert report.format_diagnostics({"diagnostics": d}) == (
         "  structure: stable step 5e-07 s, 2 sub-steps per communication step")
@@ -144,7 +144,7 @@ def test_rotary_shift_warning_threshold():
         s = _FakeUnit({"rotary_inertia_factor": 2.0, "dt_stable": 3e-7,
                        "rotary_frequency_shift": shift})
         err = io.StringIO()
-        d = report.unit_diagnostics(SimpleNamespace(s=s, f=_FakeUnit({})), 1e-6, stream=err)
+        d = report.unit_diagnostics(SimpleNamespace(structure=s, fluid=_FakeUnit({})), 1e-6, stream=err)
         return d, err.getvalue()
 
     d, printed = diag(0.02)
