@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from fmus.daa_fluid.daa import DAAFluid
-from fmus.daa_fluid.incident import IncidentWave
+from fmus.wave.incident import IncidentWave
 from fmus.geometry.generators import capped_cylinder
 from orchestrator.case import load_case
 from orchestrator.results import open_results

@@ -64,7 +64,7 @@ import numpy as np
 from ..geometry.checks import check_closed_oriented
 from .bem import added_mass_operator, cached_added_mass_operator
 from .curvature import mean_curvature
-from .incident import IncidentWave
+from ..wave.incident import IncidentWave
 
 __all__ = ["DAAFluid", "ORDERS"]
 

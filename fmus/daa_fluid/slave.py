@@ -19,7 +19,7 @@ import numpy as np
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
 _daa = import_module(_pkg + ".daa_fluid.daa")
-_incident = import_module(_pkg + ".daa_fluid.incident")
+_incident = import_module(_pkg + ".wave.incident")
 IncidentWave = _incident.IncidentWave
 Param = _base.Param
 

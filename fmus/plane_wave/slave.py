@@ -11,7 +11,7 @@ import numpy as np
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
 PlaneWaveFluid = import_module(_pkg + ".plane_wave").PlaneWaveFluid
-IncidentWave = import_module(_pkg + ".daa_fluid.incident").IncidentWave
+IncidentWave = import_module(_pkg + ".wave.incident").IncidentWave
 
 
 class PlaneWaveSlave(_base.UnitSlave):

@@ -49,7 +49,7 @@ def fmi_run(end, cache, out, h=None, operator_cache=1, dt=None):
 def in_process_run(end):
     """The same staggered loop, calling DAAFluid and SPHShell directly (no FMI, no HDF5)."""
     from fmus.daa_fluid.daa import DAAFluid
-    from fmus.daa_fluid.incident import IncidentWave
+    from fmus.wave.incident import IncidentWave
     from fmus.geometry.generators import capped_cylinder
     from fmus.sph_shell import SPHShell
     from fmus.sph_shell.material import Material, ShellSection

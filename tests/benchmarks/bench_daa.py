@@ -22,7 +22,7 @@ import tracemalloc
 import numpy as np
 
 from fmus.daa_fluid.daa import DAAFluid
-from fmus.daa_fluid.incident import IncidentWave
+from fmus.wave.incident import IncidentWave
 from fmus.geometry.generators import sphere
 
 

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from fmus.build import build_fmu
-from fmus.daa_fluid.incident import IncidentWave
+from fmus.wave.incident import IncidentWave
 from fmus.geometry.generators import plate
 from fmus.plane_wave import PlaneWaveFluid
 from fmus.rigid_body import RigidBody

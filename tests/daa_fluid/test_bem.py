@@ -5,7 +5,7 @@ import pytest
 from fmus.daa_fluid.bem import added_mass_operator, polygon_inverse_r_integral
 from fmus.daa_fluid.curvature import mean_curvature
 from fmus.daa_fluid.daa import DAAFluid
-from fmus.daa_fluid.incident import IncidentWave
+from fmus.wave.incident import IncidentWave
 from fmus.geometry.generators import capped_cylinder, plate, sphere
 
 

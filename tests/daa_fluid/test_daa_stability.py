@@ -8,7 +8,7 @@ import pytest
 from fmus.daa_fluid import daa
 from fmus.daa_fluid.bem import added_mass_operator
 from fmus.daa_fluid.daa import DAAFluid
-from fmus.daa_fluid.incident import IncidentWave
+from fmus.wave.incident import IncidentWave
 from fmus.geometry.generators import capped_cylinder, sphere
 
 RHO, C, P0 = 1000.0, 1500.0, 1.0e6

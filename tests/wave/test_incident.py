@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from fmus.daa_fluid.incident import IncidentWave, similitude
+from fmus.wave.incident import IncidentWave, similitude
 
 RHO, C = 1000.0, 1500.0
 
