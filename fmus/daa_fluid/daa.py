@@ -65,6 +65,7 @@ from ..geometry.checks import check_closed_oriented
 from .bem import added_mass_operator, cached_added_mass_operator
 from .curvature import mean_curvature
 from ..wave.incident import IncidentWave
+from ..wave.pwa import radiation_pressure
 
 __all__ = ["DAAFluid", "ORDERS"]
 
@@ -448,7 +449,7 @@ class DAAFluid:
         rc = self.rho * self.c
         st = self._state
         if o == "pwa":
-            return rc * us
+            return radiation_pressure(self.rho, self.c, us)
         if o == "vma":
             return self.rho * (self._Phi @ (self._lam * self._project("dudt", dudt[None])[0]))
         if o in ("daa1", "daa2"):

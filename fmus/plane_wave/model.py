@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..wave.pwa import radiation_pressure
+
 
 class PlaneWaveFluid:
     """PWA fluid on elements with centroids ``xc`` (m,3), normals ``nc`` (m,3), areas ``area`` (m,).
@@ -38,7 +40,7 @@ class PlaneWaveFluid:
     def _evaluate(self, t, vn):
         self.p_inc = self.wave.pressure(self.xc, t)
         u_i = np.einsum("ij,ij->i", self.wave.velocity(self.xc, t), self.nc)
-        self.p_sca = self.rho * self.c * (vn - u_i)
+        self.p_sca = radiation_pressure(self.rho, self.c, vn - u_i)
         self.p = self.p_inc + self.p_sca
 
     def initialize(self, t0: float = 0.0, v=None) -> None:
