@@ -27,13 +27,15 @@ CONTRACT = HERE.parent / "interface" / "contract.py"
 
 @dataclass(frozen=True)
 class UnitKind:
-    """One of our units: its role, slave script and the solver packages bundled with it."""
+    """One of our units: its role, slave script, the solver packages bundled with it and the keys
+    of its build-time ``config`` table (a case's ``[structure.config]``/``[fluid.config]``)."""
 
     name: str
     role: str
     slave: str
     packages: tuple[str, ...]
     description: str
+    config_keys: tuple[str, ...] = ("describe_variables",)
 
 
 UNITS = {
@@ -45,10 +47,12 @@ UNITS = {
                            "plane-wave approximation fluid p = p_inc + rho*c*u_s"),
     "daa_fluid": UnitKind("daa_fluid", "fluid", "daa_fluid/slave.py",
                           ("daa_fluid", "wave", "geometry"),
-                          "boundary-element DAA fluid (PWA, VMA, DAA1, DAA2, DAA2c)"),
+                          "boundary-element DAA fluid (PWA, VMA, DAA1, DAA2, DAA2c)",
+                          ("pressure_table", "describe_variables")),
     "sph_shell": UnitKind("sph_shell", "structure", "sph_shell/slave.py",
                           ("sph_shell", "geometry"),
-                          "SPH Mindlin-Reissner shell (total Lagrangian, elastic/elastoplastic)"),
+                          "SPH Mindlin-Reissner shell (total Lagrangian, elastic/elastoplastic)",
+                          ("supports", "describe_variables")),
 }
 
 

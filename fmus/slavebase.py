@@ -32,7 +32,8 @@ from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer,
+                       Real, String)
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 try:  # inside a built FMU the contract is bundled next to this module
@@ -45,26 +46,41 @@ from .geometry.mesh import SurfaceMesh
 
 @dataclass(frozen=True)
 class Param:
-    """An FMI parameter of a unit (causality parameter, variability fixed).
+    """An FMI parameter of a unit (causality parameter, variability fixed); the unit owns its
+    validation.
 
-    ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer" or "String";
-    ``choices`` the allowed values of a String or a 0/1 flag (model description:
-    ``VendorAnnotations/Tool[@name="undex-cosim"]/Unit/Parameter/@allowed``, see ``undex params``).
-    A Real with ``choices`` (a flag: :func:`flag`) takes only those values (checked at
-    initialization, like the finiteness of every Real).
+    ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer", "Boolean" (a switch:
+    :func:`flag`) or "String"; ``choices`` the allowed values of a String, ``bounds`` the interval a
+    Real or Integer must lie in ("(0, inf)", "[0, 0.5)": :func:`interface.contract.bounds_problem`).
+    Both go into the model description (``VendorAnnotations/Tool[@name="undex-cosim"]/Unit/
+    Parameter/@allowed`` and ``@bounds``, see ``undex params``); the slave checks them, and the
+    finiteness of every Real, when it builds its solver, and ``undex build``/``undex run`` check a
+    case's values against them before anything is instantiated.
     """
 
     name: str
-    start: float | int | str
+    start: float | int | str | bool
     unit: str
     description: str
     kind: str = "Real"
     choices: tuple = ()
+    bounds: str = ""
+
+    def problem(self, value) -> str | None:
+        """None if ``value`` is acceptable, else what was expected (without the name)."""
+        if self.kind == "String":
+            return None if not self.choices or value in self.choices else \
+                f"expected one of {', '.join(map(repr, self.choices))}, got {value!r}"
+        if self.kind == "Boolean":
+            return None
+        if not np.isfinite(value):
+            return f"expected a finite number, got {value!r}"
+        return contract.bounds_problem(value, self.bounds)
 
 
-def flag(name: str, start: float, description: str) -> Param:
-    """A 0/1 switch (a Real parameter: > 0.5 is on)."""
-    return Param(name, float(start), "1", description, choices=(0, 1))
+def flag(name: str, start: bool, description: str) -> Param:
+    """An on/off switch: an FMI Boolean parameter."""
+    return Param(name, bool(start), "", description, kind="Boolean")
 
 
 def vector_params(name: str, default, unit: str, what: str) -> tuple[Param, ...]:
@@ -73,10 +89,13 @@ def vector_params(name: str, default, unit: str, what: str) -> tuple[Param, ...]
                  for k in (1, 2, 3))
 
 
+POSITIVE, NON_NEGATIVE = "(0, inf)", "[0, inf)"
+
+
 #: incident plane exponential wave, shared by the fluids that have one
 PLANE_WAVE_PARAMS = (
-    Param("P0", 1.0e6, "Pa", "peak incident pressure at the standoff point"),
-    Param("theta", 1.0e-4, "s", "decay constant (0 = step wave)"),
+    Param("P0", 1.0e6, "Pa", "peak incident pressure at the standoff point", bounds=NON_NEGATIVE),
+    Param("theta", 1.0e-4, "s", "decay constant (0 = step wave)", bounds=NON_NEGATIVE),
     Param("t0", 0.0, "s", "arrival time at the standoff point"),
     *vector_params("direction", (1.0, 0.0, 0.0), "1", "plane-wave propagation direction"),
     *vector_params("standoff", (0.0, 0.0, 0.0), "m", "standoff point (where the front is at t0)"),
@@ -96,6 +115,8 @@ class UnitSlave(Fmi2Slave):
     optional_fields: tuple[str, ...] = ()
     parameters: tuple[Param, ...] = ()
     field_defaults: dict = {"rho": 1025.0, "c": 1500.0}
+    #: bounds of the contract's scalar parameter fields this unit has (see :class:`Param`)
+    field_bounds: dict = {"rho": POSITIVE, "c": POSITIVE}
 
     author = "undex-cosim"
     license = "MIT"
@@ -149,7 +170,7 @@ class UnitSlave(Fmi2Slave):
         for prm in self.parameters:
             if prm.kind == "Real":
                 continue
-            cls = Integer if prm.kind == "Integer" else String
+            cls = {"Integer": Integer, "Boolean": Boolean, "String": String}[prm.kind]
             self._place(vr, cls(
                 prm.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                 description=prm.description, getter=(lambda k=prm.name: self.other[k]),
@@ -386,18 +407,24 @@ class UnitSlave(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t0 = start_time
 
+    def declared_parameters(self) -> tuple[Param, ...]:
+        """``parameters`` and, as Params, the contract's scalar parameter fields this unit has
+        (rho, c) with their ``field_bounds``."""
+        spec = contract.ROLES[self.role]
+        extra = tuple(Param(f.name, self.field_defaults.get(f.name, 0.0), f.unit, f.description,
+                            bounds=self.field_bounds.get(f.name, ""))
+                      for f in spec.fields if f.name in self.fields and f.causality == "parameter"
+                      and f.shape == "scalar")
+        return tuple(self.parameters) + extra
+
     def _check_parameters(self):
-        """Every Real parameter finite, every flag 0 or 1 (ValueError naming the first that is not)."""
-        for prm in self.parameters:
-            if prm.kind != "Real":
-                continue
-            v = float(self.store[self.param_index[prm.name]])
-            if not np.isfinite(v):
-                raise ValueError(f"{prm.name}: expected a finite number, got {v!r}")
-            if prm.choices and v not in prm.choices:
-                what = "a flag" if tuple(prm.choices) == (0, 1) else "one of these"
-                raise ValueError(f"{prm.name}: expected {' or '.join(map(str, prm.choices))} "
-                                 f"({what}: {prm.description}), got {v!r}")
+        """Every parameter within its declared choices/bounds, every Real finite (ValueError
+        naming the first that is not)."""
+        for prm in self.declared_parameters():
+            v = self.param(prm.name)
+            msg = prm.problem(v)
+            if msg:
+                raise ValueError(f"{prm.name}: {msg}")
 
     def exit_initialization_mode(self):
         try:
@@ -475,10 +502,11 @@ class UnitSlave(Fmi2Slave):
         vendor = Element("VendorAnnotations")      # FMI 2.0: just before ModelVariables
         tool = SubElement(SubElement(vendor, "Tool", name="undex-cosim"), "Unit",   # one element
                           contract=contract.CONTRACT_VERSION, role=self.role)
-        for prm in self.parameters:
-            if prm.choices:
+        for prm in self.declared_parameters():
+            if prm.choices or prm.bounds:
                 SubElement(tool, "Parameter", name=prm.name,
-                           allowed="|".join(str(c) for c in prm.choices))
+                           **({"allowed": "|".join(str(c) for c in prm.choices)} if prm.choices else {}),
+                           **({"bounds": prm.bounds} if prm.bounds else {}))
         root.insert(list(root).index(variables), vendor)
         structure = root.find("ModelStructure")
         outputs = [i for i, sv in enumerate(variables, start=1)

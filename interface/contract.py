@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 __all__ = ["Field", "Role", "ROLES", "STRUCTURE", "FLUID", "variable_names", "layout_names",
            "UNITS", "CONTRACT_VERSION", "packed_name", "packable", "pack", "unpack", "memory_names",
-           "split_address", "join_address"]
+           "split_address", "join_address", "parse_bounds", "bounds_problem"]
 
 CONTRACT_VERSION = "1.3"
 
@@ -251,3 +251,43 @@ def split_address(address: int) -> tuple[int, int]:
 def join_address(lo: int, hi: int) -> int:
     """The address from its two FMI Integers (inverse of :func:`split_address`)."""
     return (int(lo) & 0xFFFFFFFF) | ((int(hi) & 0xFFFFFFFF) << 32)
+
+
+# --- parameter bounds (our units' VendorAnnotations) ---------------------------------------------
+# A unit of ours declares the interval a numeric parameter must lie in, in interval notation:
+# "(0, inf)" is > 0, "[0, inf)" >= 0, "[0, 0.5)" 0 <= x < 0.5 (model description:
+# VendorAnnotations/Tool[@name="undex-cosim"]/Unit/Parameter/@bounds). The unit checks it when it
+# builds its solver and the master checks a case's values against it before anything runs; both
+# call :func:`bounds_problem`, so the two messages agree.
+
+def parse_bounds(bounds: str) -> tuple[float, bool, float, bool]:
+    """(low, low_closed, high, high_closed) of ``bounds`` ("(0, inf)", "[0, 0.5)", ...);
+    ValueError if it is not an interval."""
+    text = bounds.strip()
+    try:
+        lo, hi = (float(x) for x in text[1:-1].split(","))
+    except ValueError:
+        raise ValueError(f"bounds: expected an interval such as '(0, inf)', got {bounds!r}") from None
+    if text[0] not in "([" or text[-1] not in ")]" or not lo <= hi:
+        raise ValueError(f"bounds: expected an interval such as '(0, inf)', got {bounds!r}")
+    return lo, text[0] == "[", hi, text[-1] == "]"
+
+
+def bounds_problem(value: float, bounds: str) -> str | None:
+    """None if the finite ``value`` lies within ``bounds`` (or ``bounds`` is ""), else what was
+    expected, e.g. "expected a finite number > 0, got -1.0"."""
+    if not bounds:
+        return None
+    lo, lo_in, hi, hi_in = parse_bounds(bounds)
+    v = float(value)
+    ok = (v == v and abs(v) != float("inf") and (v >= lo if lo_in else v > lo)
+          and (v <= hi if hi_in else v < hi))
+    if ok:
+        return None
+    if hi == float("inf"):
+        want = f"{'>=' if lo_in else '>'} {lo:g}"
+    elif lo == -float("inf"):
+        want = f"{'<=' if hi_in else '<'} {hi:g}"
+    else:
+        want = f"in {bounds.strip()}"
+    return f"expected a finite number {want}, got {value!r}"

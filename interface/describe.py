@@ -3,8 +3,9 @@ type, unit, default, allowed values, description) and its DefaultExperiment. Sta
 only, like ``check.py``: works on any FMI 2.0 FMU, ours or a third party's.
 
 Allowed values come from the model description: an Enumeration's items, a Boolean's true|false,
-and for our FMUs the ``VendorAnnotations/Tool[@name="undex-cosim"]/Unit/Parameter/@allowed`` lists
-(String parameters and 0/1 flags, which FMI 2.0 cannot express in the variable itself).
+and for our FMUs the ``VendorAnnotations/Tool[@name="undex-cosim"]/Unit/Parameter`` elements:
+``@allowed`` lists (String parameters, which FMI 2.0 cannot restrict in the variable itself) and
+``@bounds`` intervals ("(0, inf)": > 0, see ``contract.bounds_problem``).
 Vector parameters ``name[1]..name[k]`` are listed as one entry ``name`` with a list default.
 """
 from __future__ import annotations
@@ -31,6 +32,7 @@ class ParamInfo:
     allowed: list
     description: str
     size: int = 1
+    bounds: str = ""            # interval of a numeric parameter, e.g. "(0, inf)"; "" = any
 
 
 def _value(typ: str, text):
@@ -61,9 +63,7 @@ def parameters(root) -> list[ParamInfo]:
         if e is not None:
             units[t.get("name")] = (e.get("unit", ""),
                                     [i.get("name") for i in e.iterfind("Item")])
-    allowed = {}
-    for p in root.iterfind(f"VendorAnnotations/Tool[@name='{TOOL}']/Unit/Parameter"):
-        allowed[p.get("name")] = [_number(x) for x in p.get("allowed", "").split("|") if x]
+    limits = declared_limits(root)
     out: list[ParamInfo] = []
     vectors: dict[str, ParamInfo] = {}
     for sv in root.iterfind("ModelVariables/ScalarVariable"):
@@ -76,8 +76,8 @@ def parameters(root) -> list[ParamInfo]:
         typ, name = typ_el.tag, sv.get("name")
         declared_unit, items = units.get(typ_el.get("declaredType"), ("", []))
         unit = typ_el.get("unit") or declared_unit
-        ok = allowed.get(name) or (items if typ == "Enumeration" else
-                                   [True, False] if typ == "Boolean" else [])
+        allowed, bounds = limits.get(name, ([], ""))
+        ok = allowed or (items if typ == "Enumeration" else [True, False] if typ == "Boolean" else [])
         default = _value(typ, typ_el.get("start"))
         desc = " ".join((sv.get("description") or "").split())
         m = _VECTOR.match(name)
@@ -86,12 +86,22 @@ def parameters(root) -> list[ParamInfo]:
             v = vectors.get(base)
             if v is None:
                 desc = re.sub(r", [xyz]$", "", desc)     # our vector parameters' component suffix
-                v = vectors[base] = ParamInfo(base, typ, unit, [], ok, desc, 0)
+                v = vectors[base] = ParamInfo(base, typ, unit, [], ok, desc, 0, bounds)
                 out.append(v)
             v.default.append(default)
             v.size += 1
             continue
-        out.append(ParamInfo(name, typ, unit, default, ok, desc))
+        out.append(ParamInfo(name, typ, unit, default, ok, desc, bounds=bounds))
+    return out
+
+
+def declared_limits(root) -> dict[str, tuple[list, str]]:
+    """{FMI parameter name: (allowed values, bounds)} that one of our units declares in its
+    vendor annotations (empty for other FMUs)."""
+    out = {}
+    for p in root.iterfind(f"VendorAnnotations/Tool[@name='{TOOL}']/Unit/Parameter"):
+        out[p.get("name")] = ([_number(x) for x in p.get("allowed", "").split("|") if x],
+                              p.get("bounds", ""))
     return out
 
 
@@ -129,7 +139,7 @@ def _fmt(x) -> str:
 def _rows(params):
     head = ("parameter", "type", "unit", "default", "allowed", "description")
     rows = [(p.name + (f"[{p.size}]" if p.size > 1 else ""), p.type, p.unit or "-",
-             _fmt(p.default), " | ".join(_fmt(a) for a in p.allowed), p.description)
+             _fmt(p.default), " | ".join(_fmt(a) for a in p.allowed) or p.bounds, p.description)
             for p in params]
     return head, rows
 

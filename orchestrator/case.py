@@ -29,13 +29,11 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from fmus.build import UNITS
 from fmus.geometry.generators import CASE_GENERATORS
 
-OURS = {"structure": ("rigid_body", "sph_shell"), "fluid": ("plane_wave", "daa_fluid")}
-#: keys of a unit's build-time ``config`` table, per unit of ours
-CONFIG_KEYS = {"sph_shell": ("supports", "describe_variables"),
-               "daa_fluid": ("pressure_table", "describe_variables"),
-               "rigid_body": ("describe_variables",), "plane_wave": ("describe_variables",)}
+#: our units per role (fmus.build.UNITS)
+OURS = {role: tuple(k for k, u in UNITS.items() if u.role == role) for role in ("structure", "fluid")}
 #: most communication steps a case may ask for: 1e9 steps of even 10 us each (two FMI calls and a
 #: mapping on a tiny mesh) are 3 hours; beyond it a case is a typo (a dt off by orders of magnitude)
 MAX_STEPS = 10**9
@@ -43,12 +41,6 @@ MAX_STEPS = 10**9
 
 class CaseError(ValueError):
     """An invalid case file; the message names the file, the key and what was expected."""
-
-
-#: parameters whose value must be > 0 (or >= 0) wherever they appear (name -> strict).
-POSITIVE = {"rho": True, "c": True, "surface_density": True, "thickness": True, "E": True,
-            "mass": False, "theta": False, "P0": False, "W": True, "sigma_y": True,
-            "n_layers": True, "support": True}
 
 
 @dataclass
@@ -271,11 +263,7 @@ def _parse_params(path, where, table):
             raise r.err(k, f"expected a number, string or list of numbers, got {type(v).__name__}")
         elif isinstance(v, float) and not math.isfinite(v):
             raise r.err(k, f"expected a finite number, got {v!r}")
-        if k in POSITIVE and isinstance(v, (int, float)) and not isinstance(v, bool):
-            strict = POSITIVE[k]
-            if not math.isfinite(v) or v < 0 or (strict and v == 0):
-                raise r.err(k, f"expected a finite number {'>' if strict else '>='} 0, got {v!r}")
-        out[k] = v
+        out[k] = v      # names, types and ranges: the unit's (orchestrator.units.check_parameters)
     return out
 
 
@@ -342,7 +330,7 @@ def _parse_unit(path, role, table, base):
         if unit is None:
             raise cr.err(sorted(config)[0], "a build-time configuration of our units; an external "
                                             "FMU ('fmu = ...') takes parameters only")
-        cr.used.update(k for k in config if k in CONFIG_KEYS[unit])
+        cr.used.update(k for k in config if k in UNITS[unit].config_keys)
         cr.finish()
         bad = next((k for k, v in config.items() if not _jsonable(v)), None)
         if bad is not None:

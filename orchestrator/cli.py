@@ -73,7 +73,7 @@ def _params(args) -> int:
     from pathlib import Path
 
     from interface.describe import describe_fmu, parameter_table, to_json
-    from .run import unit_reference_fmu
+    from .units import unit_reference_fmu
 
     if args.unit.lower().endswith((".fmu", ".xml")) or Path(args.unit).is_file():
         path = Path(args.unit)
@@ -155,7 +155,8 @@ def _main(argv=None) -> int:
     from .checkpoint import CheckpointError
     from .fmu import UnitError, UnitInputError
     from .implicit import CouplingError
-    from .run import ContractError, StabilityError
+    from .run import StabilityError
+    from .units import ContractError
 
     try:
         if args.cmd == "check":
@@ -176,7 +177,7 @@ def _main(argv=None) -> int:
             return _sweep(args)
         from .case import check_folder, load_case
         if args.cmd == "build":
-            from .run import build_case
+            from .units import build_case
             case = load_case(args.case)
             for role, p in build_case(case, args.cache, force=args.force).items():
                 print(f"{role}: {p}")

@@ -336,7 +336,7 @@ def prepare(sweep: Sweep, members, cache=None, *, run=None, log=print) -> dict:
     names, and assemble each distinct BEM operator once into ``$UNDEX_CACHE/bem``; return
     ``{"paths": {member: {role: fmu}}, "operators": [...], "shock": {member: {...}}}``."""
     from .fmu import Unit, default_cache
-    from .run import build_case, check_units, fmi_parameters
+    from .units import build_case, check_units, fmi_parameters
 
     cache = Path(cache) if cache else default_cache()
     built, units, paths = {}, {}, {}

@@ -22,10 +22,12 @@ import signal
 import struct
 import subprocess
 import sys
+import tomllib
 import zipfile
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 import tomli_w
 from hypothesis import HealthCheck, given, settings
@@ -359,20 +361,75 @@ def shell_case(tmp_path, parameters: dict, config: dict | None = None) -> Path:
     return write(tmp_path, data, "shell.toml")
 
 
-@pytest.mark.parametrize("params,config,expected", [
-    ({"nu": 0.5}, None, "nu: expected a Poisson's ratio with 0 <= nu < 0.5, got 0.5"),
-    ({"nu": 0.7}, None, "nu: expected a Poisson's ratio with 0 <= nu < 0.5, got 0.7"),
-    ({"density": -7850.0}, None, "density: expected a finite density > 0"),
-    ({"stress_points": "corners"}, None,
-     "stress_points: expected one of ('two_per_cell', 'cell_centre'), got 'corners'"),
-    ({"nu": 0.3}, {"supports": [{"kind": "glued", "axis": "x", "value": 0.0}]},
-     "Support.kind: expected one of ('clamped', 'simply_supported', 'symmetry', 'fixed'), got 'glued'"),
-], ids=["nu 0.5", "nu 0.7", "negative density", "unknown stress-point layout", "unknown support kind"])
-def test_unit_refuses_parameter(tmp_path, fmu_cache, params, config, expected):
-    """The SPH shell refuses the parameter at exitInitializationMode: exit 2 and its own message."""
-    rc, err = run_case_file(shell_case(tmp_path, params, config), tmp_path, fmu_cache)
+@pytest.mark.parametrize("params,expected", [
+    ({"nu": 0.5}, "[structure.parameters] nu: expected a finite number in [0, 0.5), got 0.5"),
+    ({"nu": 0.7}, "[structure.parameters] nu: expected a finite number in [0, 0.5), got 0.7"),
+    ({"density": -7850.0}, "[structure.parameters] density: expected a finite number > 0, got -7850.0"),
+    ({"n_layers": 0}, "[structure.parameters] n_layers: expected a finite number >= 1, got 0"),
+    ({"stress_points": "corners"},
+     "[structure.parameters] stress_points: expected one of 'two_per_cell', 'cell_centre', got 'corners'"),
+], ids=["nu 0.5", "nu 0.7", "negative density", "no layers", "unknown stress-point layout"])
+def test_unit_declared_range_refuses_parameter(tmp_path, fmu_cache, params, expected):
+    """A value outside the range or choices the SPH shell declares (slavebase.Param, read from its
+    model description) is refused before anything runs, by `undex run` and `undex build`: exit 2
+    naming the case file, the table and the parameter."""
+    case = shell_case(tmp_path, params)
+    for args in (["build", case, "--cache", fmu_cache], None):
+        rc, err = run_main(args) if args else run_case_file(case, tmp_path, fmu_cache)
+        assert rc == 2, err
+        assert f"{case}: {expected}" in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("params,expected", [
+    ({"nu": 0.5}, "nu: expected a finite number in [0, 0.5), got 0.5"),
+    ({"sigma_y": -1.0}, "sigma_y: expected a finite number >= 0, got -1.0"),
+], ids=["nu 0.5", "negative yield stress"])
+def test_unit_checks_its_range_when_it_builds_its_solver(tmp_path, fmu_cache, params, expected):
+    """The unit itself refuses a value out of its declared range at exitInitializationMode (a
+    host that sets it directly, past the case checks), with its own reason."""
+    from orchestrator.fmu import Unit, UnitInputError
+    from orchestrator.units import build_case
+    from orchestrator.case import load_case
+
+    paths = build_case(load_case(shell_case(tmp_path, {})), fmu_cache)
+    u = Unit(paths["structure"], "structure")
+    try:
+        u.instantiate(params)
+        with pytest.raises(UnitInputError, match="exitInitializationMode") as info:
+            u.initialize()
+        assert expected in str(info.value), info.value
+    finally:
+        u.close()
+
+
+def test_zero_yield_stress_runs_elastic(tmp_path, fmu_cache):
+    """sigma_y = 0 is the shell's documented "elastic" (the case layer used to refuse it as
+    "expected a finite number > 0"): the case builds and runs, the clamped plate is strained and
+    no plastic work appears. A yield stress of 0 passed on to the material would be refused
+    ("expected an initial yield stress > 0 Pa"), and any finite one yields under this load
+    (0.1 MPa does within these 10 steps), so the test fails if sigma_y = 0 is not elastic."""
+    import h5py
+
+    clamped = {"supports": [{"kind": "clamped", "axis": "y", "value": 0.5, "tol": 1e-6}]}
+    data = tomllib.loads(shell_case(tmp_path, {"sigma_y": 0.0}, clamped).read_text())
+    data["coupling"]["dt"], data["time"]["end"] = 1.0e-5, 1.0e-4    # rho c dt / m = 0.19
+    rc, err = run_main(["run", write(tmp_path, data, "elastic.toml"), "--cache", fmu_cache,
+                        "--out", tmp_path / "out", "--no-plots", "--no-progress"])
+    assert rc == 0, err
+    with h5py.File(tmp_path / "out" / "results.h5", "r") as h:
+        assert h["energy/E_int"][-1] > 0                  # the plate was strained
+        assert np.all(h["energy/E_plastic"][:] == 0.0), h["energy/E_plastic"][:]
+
+
+def test_unit_refuses_config_at_initialization(tmp_path, fmu_cache):
+    """The SPH shell refuses an unknown support kind at exitInitializationMode: exit 2 and its
+    own message."""
+    config = {"supports": [{"kind": "glued", "axis": "x", "value": 0.0}]}
+    rc, err = run_case_file(shell_case(tmp_path, {"nu": 0.3}, config), tmp_path, fmu_cache)
     assert rc == 2, err
-    assert "structure FMU sph_shell-" in err and "exitInitializationMode" in err and expected in err, err
+    assert "structure FMU sph_shell-" in err and "exitInitializationMode" in err, err
+    assert ("Support.kind: expected one of ('clamped', 'simply_supported', 'symmetry', 'fixed'), "
+            "got 'glued'") in err, err
 
 
 def test_integer_parameter_takes_an_integer(tmp_path, fmu_cache):
@@ -380,15 +437,18 @@ def test_integer_parameter_takes_an_integer(tmp_path, fmu_cache):
     assert rc == 2 and "[structure.parameters]: n_layers: expected an integer" in err, err
 
 
-@pytest.mark.parametrize("param,value", [("fixed", 1.5), ("rotational", -1.0)])
-def test_flag_parameters_take_0_or_1(tmp_path, fmu_cache, base_fmus, param, value):
-    """A Real used as a flag (rigid_body fixed/rotational, daa_fluid afterflow/free_surface/
-    cavitation/operator_cache) is refused by the unit unless it is 0 or 1."""
+@pytest.mark.parametrize("param,value", [("fixed", 1.5), ("rotational", -1.0), ("fixed", "yes")])
+def test_boolean_parameters_take_true_or_false(tmp_path, fmu_cache, base_fmus, param, value):
+    """A switch (rigid_body fixed/rotational, daa_fluid afterflow/free_surface/cavitation/
+    operator_cache) is an FMI Boolean: true or false (0 or 1 still read), anything else refused
+    naming the file, table and parameter."""
     data = _copy(BASE)
     data["structure"]["parameters"][param] = value
-    rc, err = run_case_file(write(tmp_path, data), tmp_path, fmu_cache)
+    case = write(tmp_path, data)
+    rc, err = run_case_file(case, tmp_path, fmu_cache)
     assert rc == 2, err
-    assert f"{param}: expected 0 or 1" in err and "structure FMU rigid_body-" in err, err
+    assert f"{case}: [structure.parameters]: {param}: expected " in err, err
+    assert ("true or false" if value != "yes" else "Boolean value") in err, err
 
 
 def test_third_party_refusal_without_message(tmp_path, fmu_cache):

@@ -52,7 +52,7 @@ def _parameters(root) -> dict:
 @pytest.fixture(scope="module")
 def unit_fmus(fmu_cache):
     """Our four units as ``undex params`` builds them (the same cache, so the same files)."""
-    from orchestrator.run import unit_reference_fmu
+    from orchestrator.units import unit_reference_fmu
     return {u: unit_reference_fmu(u, fmu_cache) for u in UNITS}
 
 
@@ -74,7 +74,12 @@ def test_params_lists_every_parameter_with_its_unit_and_default(unit, unit_fmus,
         p = listed[base]
         assert p["type"] == typ and p["unit"] == unit_
         default = p["default"][int(k[:-1]) - 1] if k else p["default"]
-        assert (str(default) == start if typ == "String" else float(default) == float(start)), name
+        if typ == "String":
+            assert str(default) == start, name
+        elif typ == "Boolean":
+            assert default is (start == "true"), name
+        else:
+            assert float(default) == float(start), name
         assert p["description"], name            # every parameter says what it is
     assert set(listed) == {n.split("[")[0] for n in declared}
     table = _cli("params", unit, "--cache", fmu_cache)
@@ -89,13 +94,16 @@ def test_params_shows_allowed_values_and_vectors(fmu_cache):
     line = lambda name: next(ln for ln in out.stdout.splitlines() if ln.startswith(name + " "))
     assert "pwa | vma | daa1 | daa2 | daa2c" in line("order")
     assert "plane | spherical" in line("front")
-    assert "0 | 1" in line("cavitation")
+    assert "true | false" in line("cavitation")
     assert re.search(r"Real\s+1\s+\[1, 0, 0\]", line("direction[3]"))
     assert re.search(r"Real\s+Pa\s+1e\+06", line("P0"))
     assert "contract " + contract.CONTRACT_VERSION in out.stdout
     shell = _cli("params", "sph_shell", "--cache", fmu_cache)
-    assert re.search(r"^E\s+Real\s+Pa\s+2\.1e\+11\s+Young's modulus", shell.stdout, re.M)
+    assert re.search(r"^E\s+Real\s+Pa\s+2\.1e\+11\s+\(0, inf\)\s+Young's modulus", shell.stdout, re.M)
     assert "two_per_cell | cell_centre" in shell.stdout
+    # declared bounds (slavebase.Param.bounds) in the allowed column
+    assert re.search(r"^nu\s+Real\s+1\s+0\.3\s+\[0, 0\.5\)\s", shell.stdout, re.M), shell.stdout
+    assert re.search(r"^sigma_y\s+Real\s+Pa\s+0\s+\[0, inf\)\s", shell.stdout, re.M), shell.stdout
 
 
 def test_params_of_an_fmu_file(unit_fmus, tmp_path):

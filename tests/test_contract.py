@@ -153,7 +153,7 @@ def test_two_fmus_in_one_process_run_their_own_code(fmu_cache):
 def test_state_restore_is_bit_identical(ours, role):
     u = Unit(ours[role], role)
     try:
-        params = {"surface_density": 20.0, "rotational": 1.0} if role == "structure" else {"theta": 1e-4}
+        params = {"surface_density": 20.0, "rotational": True} if role == "structure" else {"theta": 1e-4}
         u.instantiate(params)
         u.initialize()
         name_in, name_out = ("p", "v") if role == "structure" else ("v", "p")
@@ -306,7 +306,7 @@ def test_master_gives_the_same_result_by_every_channel(ours):
 def test_contract_check_memo_never_hides_a_changed_fmu(ours, tmp_path):
     """run.check_units remembers a pass by the FMU's digest: the same file is not re-checked, an
     edited one is, and its violation is still reported."""
-    from orchestrator.run import ContractError, check_units
+    from orchestrator.units import ContractError, check_units
     cache = tmp_path / "cache"
     check_units({"fluid": ours["fluid"]}, cache=cache)
     assert len(list((cache / "checked").iterdir())) == 1

@@ -32,10 +32,10 @@ from orchestrator.fmu import Unit  # noqa: E402
 DT_NS = 1000           # communication step, ns (libcosim counts time in integer nanoseconds)
 N_STEPS = 12
 
-# unit: (mesh, Real parameters, prescribed input amplitude)
+# unit: (mesh, parameters, prescribed input amplitude)
 SETUPS = {
     "rigid_body": (lambda: plate(1.0, 1.0, 3, 2, normal=(-1.0, 0.0, 0.0)),
-                   {"surface_density": 20.0, "rotational": 1.0}, 1.0e5),
+                   {"surface_density": 20.0, "rotational": True}, 1.0e5),
     "sph_shell": (lambda: plate(1.0, 1.0, 4, 4, normal=(-1.0, 0.0, 0.0)),
                   {"thickness": 0.01}, 1.0e5),
     "plane_wave": (lambda: plate(1.0, 1.0, 3, 2, normal=(-1.0, 0.0, 0.0)),
@@ -100,7 +100,11 @@ def run_libcosim(path, role, params, amp):
     obs = CosimObserver.create_last_value()
     assert ex.add_manipulator(man) and ex.add_observer(obs)
     for name, value in params.items():
-        ex.real_initial_value(idx, info.vars[name].valueReference, float(value))
+        var = info.vars[name]
+        if var.type == "Boolean":
+            ex.boolean_initial_value(idx, var.valueReference, bool(value))
+        else:
+            ex.real_initial_value(idx, var.valueReference, float(value))
     for name, val in _inputs(role, info.n, amp, 0).items():
         for vr, x in zip(field_vrs[name], np.ravel(val)):
             ex.real_initial_value(idx, int(vr), float(x))

@@ -60,7 +60,7 @@ def _run(tmp_path, cache, order, params, dt, end):
 
 @pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2c"])
 def test_fixed_sphere_force(tmp_path, fmu_cache, order):
-    t, F, _ = _run(tmp_path, fmu_cache, order, "{ fixed = 1.0, surface_density = 1.0 }",
+    t, F, _ = _run(tmp_path, fmu_cache, order, "{ fixed = true, surface_density = 1.0 }",
                    dt=10e-6, end=4.0 * A / C)
     tau = t * C / A
     F = F / (4 * np.pi * A**2 * P0)

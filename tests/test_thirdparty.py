@@ -33,7 +33,8 @@ from interface.check import check_fmu
 from orchestrator.case import load_case
 from orchestrator.monitor import DivergenceError
 from orchestrator.results import completed_steps, open_results
-from orchestrator.run import ContractError, run_case
+from orchestrator.run import run_case
+from orchestrator.units import ContractError
 from thirdparty.build import build_tp
 
 P0, THETA, RHO, C, BETA = 1.0e6, 2.0e-4, 1000.0, 1500.0, 10

@@ -36,7 +36,8 @@ class DAAFluidSlave(_base.UnitSlave):
         Param("order", "daa2", "", "fluid model: pwa (plane wave), vma (virtual mass), daa1, daa2 (paper eq. 20), "
               "daa2c (curvature-corrected, passive)",
               kind="String", choices=("pwa", "vma", "daa1", "daa2", "daa2c")),
-        Param("substeps", 1, "", "fluid sub-steps per communication step", kind="Integer"),
+        Param("substeps", 1, "", "fluid sub-steps per communication step", kind="Integer",
+              bounds="[1, inf)"),
         Param("front", "plane", "", "incident front: plane | spherical", kind="String",
               choices=("plane", "spherical")),
         Param("history", "exponential", "", "incident pressure history: exponential (P0, theta) | "
@@ -45,23 +46,23 @@ class DAAFluidSlave(_base.UnitSlave):
         Param("explosive", "TNT", "", "explosive of the similitude laws (history = charge)",
               kind="String", choices=tuple(_incident.load_explosives())),
         *_base.PLANE_WAVE_PARAMS,
-        Param("W", 1.0, "kg", "charge mass (history = charge)"),
+        Param("W", 1.0, "kg", "charge mass (history = charge)", bounds=_base.POSITIVE),
         *_vec("charge", (-1.0, 0.0, 0.0), "m", "charge (source) point"),
-        _base.flag("afterflow", 1.0, "1 = afterflow velocity term for spherical waves"),
-        _base.flag("free_surface", 0.0, "1 = free-surface image (surface cutoff)"),
+        _base.flag("afterflow", True, "afterflow velocity term for spherical waves"),
+        _base.flag("free_surface", False, "free-surface image (surface cutoff)"),
         *_vec("surface_point", (0.0, 0.0, 10.0), "m", "a point of the free surface"),
         *_vec("surface_normal", (0.0, 0.0, 1.0), "1", "upward free-surface normal"),
-        _base.flag("cavitation", 0.0, "1 = cavitation floor on the total absolute pressure"),
+        _base.flag("cavitation", False, "cavitation floor on the total absolute pressure"),
         Param("p_atm", 101325.0, "Pa", "atmospheric pressure"),
         Param("p_vapour", 2300.0, "Pa", "vapour pressure (cavitation floor)"),
         Param("gravity", 9.81, "m/s2", "gravity (hydrostatic pressure below the free surface)"),
-        _base.flag("operator_cache", 1.0, "1 = reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
-              "(default ~/.cache/undex-cosim/fmus/bem), 0 = always assemble"),
+        _base.flag("operator_cache", True, "reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
+              "(default ~/.cache/undex-cosim/fmus/bem); false: always assemble"),
     )
 
     def _wave(self, rho, c):
         fs = None
-        if self.param("free_surface") > 0.5:
+        if self.param("free_surface"):
             fs = (self.vector_param("surface_point"), self.vector_param("surface_normal"))
         front, history = self.param("front"), self.param("history")
         theta = self.param("theta")
@@ -75,37 +76,37 @@ class DAAFluidSlave(_base.UnitSlave):
                                           self.param("P0"), theta, **common)
             return IncidentWave.spherical(self.vector_param("charge"), self.vector_param("standoff"),
                                           self.param("P0"), theta,
-                                          afterflow=self.param("afterflow") > 0.5, **common)
+                                          afterflow=self.param("afterflow"), **common)
         if history == "charge":
             return IncidentWave.from_charge(self.param("explosive"), self.param("W"),
                                             self.vector_param("charge"), self.vector_param("standoff"),
-                                            front=front, afterflow=self.param("afterflow") > 0.5,
+                                            front=front, afterflow=self.param("afterflow"),
                                             **common)
         if history == "table":
             table = self.config.get("pressure_table")
             if not table:
                 raise ValueError("history = 'table' needs config.pressure_table = {times, pressures}")
             kw = dict(direction=self.vector_param("direction")) if front == "plane" else dict(
-                charge_point=self.vector_param("charge"), afterflow=self.param("afterflow") > 0.5)
+                charge_point=self.vector_param("charge"), afterflow=self.param("afterflow"))
             return IncidentWave.table(table["times"], table["pressures"],
                                       standoff_point=self.vector_param("standoff"), **kw, **common)
         raise ValueError(f"history: expected 'exponential', 'charge' or 'table', got {history!r}")
 
     def _operator_cache(self):
         """$UNDEX_CACHE/bem (default ~/.cache/undex-cosim/fmus/bem), or None when turned off."""
-        if self.param("operator_cache") <= 0.5:
+        if not self.param("operator_cache"):
             return None
         return Path(os.environ.get("UNDEX_CACHE", Path.home() / ".cache" / "undex-cosim" / "fmus")) / "bem"
 
     def make_solver(self):
         rho, c = self.param("rho"), self.param("c")
         fs = None
-        if self.param("free_surface") > 0.5:
+        if self.param("free_surface"):
             fs = (self.vector_param("surface_point"), self.vector_param("surface_normal"))
         fluid = _daa.DAAFluid(
             self.mesh, rho=rho, c=c, order=self.param("order"), wave=self._wave(rho, c),
             substeps=int(self.param("substeps")),
-            p_vapour=self.param("p_vapour") if self.param("cavitation") > 0.5 else None,
+            p_vapour=self.param("p_vapour") if self.param("cavitation") else None,
             p_atm=self.param("p_atm"), gravity=self.param("gravity"), free_surface=fs,
             operator_cache=self._operator_cache())
         fluid.initialize(0.0 if self._t0 is None else self._t0)

@@ -18,10 +18,11 @@ class RigidBodySlave(_base.UnitSlave):
     optional_fields = ("p", "f", "m_area", "E_kin", "W_ext")
     outputs = {"u": "u", "v": "v", "E_kin": "kinetic_energy", "W_ext": "work"}
     parameters = (
-        Param("mass", 0.0, "kg", "total mass; 0 = surface_density * wet area"),
-        Param("surface_density", 100.0, "kg/m2", "mass per wet area (used when mass = 0)"),
-        _base.flag("fixed", 0.0, "1 = infinitely heavy (never moves)"),
-        _base.flag("rotational", 0.0, "1 = also integrate rigid rotation"),
+        Param("mass", 0.0, "kg", "total mass; 0 = surface_density * wet area", bounds=_base.NON_NEGATIVE),
+        Param("surface_density", 100.0, "kg/m2", "mass per wet area (used when mass = 0)",
+              bounds=_base.POSITIVE),
+        _base.flag("fixed", False, "infinitely heavy (never moves)"),
+        _base.flag("rotational", False, "also integrate rigid rotation"),
     )
 
     def experiment(self):
@@ -37,7 +38,7 @@ class RigidBodySlave(_base.UnitSlave):
         body = RigidBody(self.fields["x0"], self.fields["n0"], self.fields["area"],
                          mass=self.param("mass") or None,
                          surface_density=self.param("surface_density"),
-                         fixed=self.param("fixed") > 0.5, rotational=self.param("rotational") > 0.5)
+                         fixed=self.param("fixed"), rotational=self.param("rotational"))
         # a fixed body is infinitely heavy (no explicit-coupling limit)
         self.fields["m_area"][:] = np.inf if body.fixed else body.mass / body.area.sum()
         body.set_initial_loads(self.fields["p"], self.fields["f"])

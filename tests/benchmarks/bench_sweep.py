@@ -51,7 +51,7 @@ def main():
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     os.environ.setdefault("UNDEX_CACHE", str(tmp / "undex_cache"))
     from orchestrator.fmu import default_cache
-    from orchestrator.run import build_case
+    from orchestrator.units import build_case
     from orchestrator.sweep import load_sweep, run_sweep
 
     P0 = np.linspace(0.9, 1.1, args.members) * 1.57e6
