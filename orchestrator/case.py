@@ -23,8 +23,11 @@ Example::
 """
 from __future__ import annotations
 
+import copy
+import json
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -43,18 +46,22 @@ class CaseError(ValueError):
     """An invalid case file; the message names the file, the key and what was expected."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class UnitSpec:
+    """One unit of a case: ours (``unit`` + ``mesh``) or an external FMU (``fmu``)."""
+
     role: str
     unit: str | None            # one of ours, or None for an external FMU
     fmu: Path | None
-    mesh: dict | None           # generator or file spec (ours only)
-    parameters: dict
-    config: dict
+    mesh: dict | str | None     # generator or file spec (ours only), "structure" = the structure's
+    parameters: dict            # FMI parameters by case name (vectors as lists)
+    config: dict                # build-time configuration of our units
 
 
-@dataclass
+@dataclass(frozen=True)
 class Probe:
+    """A recorded point value: ``field`` of ``unit`` at the item nearest ``point`` (m)."""
+
     name: str
     unit: str                   # "structure" | "fluid"
     field: str                  # contract field, e.g. "u", "v", "p"
@@ -63,36 +70,103 @@ class Probe:
     overlay: str = ""           # another probe drawn on a second axis of this probe's plot
 
 
-@dataclass
+@dataclass(frozen=True)
+class CouplingSpec:
+    """``[coupling]``: how the two units are coupled (docs/coupling.md)."""
+
+    dt: float                             # communication step, s
+    order: str = "fluid_first"            # or "structure_first" (paper Table 1)
+    loads: str = "consistent"             # or "conservative"
+    support_radius: float = 1.5           # MLS support radius / local spacing of the interface maps
+    normal_cos_min: float = 0.5
+    scheme: str = "explicit"              # or "implicit"
+    implicit: dict = field(default_factory=dict)    # [coupling.implicit] (ImplicitOptions)
+    check_stability: bool = True
+    channels: str = "memory"     # fastest exchange channel used where an FMU offers it (see fmu.Unit)
+    step_timeout: float = 600.0  # s: longest doStep before the unit is abandoned (fmu.UnitTimeout)
+
+
+@dataclass(frozen=True)
+class TimeSpec:
+    """``[time]``: the simulated interval, s."""
+
+    start: float
+    end: float
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """``[output]``: where results go and what is recorded."""
+
+    dir: Path = Path("results")
+    every: int = 1                        # record every ``every``-th step
+    plots: bool = True
+    fields: bool = True                   # false: probes, balance and energies only
+    snapshots: tuple = ()                 # times (s) of the deformed-shape plots
+
+
+@dataclass(frozen=True)
 class Case:
+    """A validated case. Frozen: derive a changed one with :meth:`replace`, which validates it."""
+
     path: Path
     text: str
     name: str
     description: str
     structure: UnitSpec
     fluid: UnitSpec
-    dt: float
-    start: float
-    end: float
-    order: str = "fluid_first"
-    loads: str = "consistent"
-    support: float = 1.5
-    normal_cos_min: float = 0.5
-    scheme: str = "explicit"
-    implicit: dict = field(default_factory=dict)
-    check_stability: bool = True
-    channels: str = "memory"     # fastest exchange channel used where an FMU offers it (see fmu.Unit)
-    step_timeout: float = 600.0  # s: longest doStep before the unit is abandoned (fmu.UnitTimeout)
-    probes: list = field(default_factory=list)
-    output_dir: Path = Path("results")
-    every: int = 1
-    plots: bool = True
-    fields: bool = True
-    snapshots: tuple = ()
+    coupling: CouplingSpec
+    time: TimeSpec
+    probes: tuple = ()
+    output: OutputSpec = OutputSpec()
+    data: dict = field(default_factory=dict, repr=False, compare=False)   # the TOML table
 
     @property
     def n_steps(self) -> int:
-        return int(round((self.end - self.start) / self.dt))
+        return int(round((self.time.end - self.time.start) / self.coupling.dt))
+
+    def replace(self, changes: dict) -> "Case":
+        """This case with the case-file keys ``changes`` ({dotted key: value}, e.g.
+        ``{"time.end": 1e-3, "structure.mesh": {...}, "output.dir": "out"}``) set, validated as a
+        case file is (CaseError naming the file and key). The case text gets a comment line per
+        change; the output folder stays unless ``output.dir`` is changed."""
+        data = copy.deepcopy(self.data)
+        for key, value in changes.items():
+            set_key(data, key, copy.deepcopy(value), f"{self.path}: replace")
+        lines = [f"# {k} = {json.dumps(v, default=str)}  (Case.replace)" for k, v in changes.items()]
+        text = self.text.rstrip("\n") + "\n\n" + "\n".join(lines) + "\n"
+        out = None if "output.dir" in changes else self.output.dir
+        if "output.dir" in changes:
+            data["output"]["dir"] = str(changes["output.dir"])
+        return parse_case(data, self.path, text, output_dir=out)
+
+
+def set_key(data: dict, key: str, value, where: str, error=None):
+    """Set the dotted ``key`` of the case table ``data`` (creating missing tables; list items by
+    index, e.g. ``probes.0.point``); ``error`` (default CaseError) names ``where`` and the key."""
+    error = error or CaseError
+    parts = key.split(".")
+    if any(not p for p in parts):
+        raise error(f"{where}: key {key!r}: expected dotted names like 'fluid.parameters.P0'")
+    node = data
+    for i, p in enumerate(parts[:-1]):
+        here = ".".join(parts[:i + 1])
+        if isinstance(node, list):
+            if not p.isdigit() or int(p) >= len(node):
+                raise error(f"{where}: key {key!r}: {here!r}: no item {p} "
+                            f"(the list has {len(node)})")
+            node = node[int(p)]
+        elif isinstance(node, dict):
+            node = node.setdefault(p, {})
+        if not isinstance(node, (dict, list)):
+            raise error(f"{where}: key {key!r}: {here!r} is a {type(node).__name__}, not a table")
+    last = parts[-1]
+    if isinstance(node, list):
+        if not last.isdigit() or int(last) >= len(node):
+            raise error(f"{where}: key {key!r}: no item {last} (the list has {len(node)})")
+        node[int(last)] = value
+    else:
+        node[last] = value
 
 
 # --- loading ---------------------------------------------------------------------------------------
@@ -379,7 +453,15 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     loads = c.get("loads", str, "consistent",
                   check=lambda v: None if v in ("consistent", "conservative") else
                   f"expected 'consistent' or 'conservative', got {v!r}")
-    support = c.get("support", (int, float), 1.5, check=_positive)
+    support = c.get("support_radius", (int, float), None, check=_positive)
+    if "support" in c.table:        # the name before 0.2: "support" also meant the shell's supports
+        old = c.get("support", (int, float), check=_positive)
+        if support is not None:
+            raise c.err("support", "give support_radius only (support is its old name)")
+        warnings.warn(f"{path}: [coupling] support is deprecated: call it support_radius (the MLS "
+                      "support radius / local spacing)", FutureWarning, stacklevel=2)
+        support = old
+    support = CouplingSpec.support_radius if support is None else support
     cosmin = c.get("normal_cos_min", (int, float), 0.5,
                    check=lambda v: None if -1 <= v <= 1 else f"expected a cosine in [-1, 1], got {v}")
     scheme = c.get("scheme", str, "explicit",
@@ -399,7 +481,7 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     channels = c.get("channels", str, "memory" if packed else "real",
                      check=lambda v: None if v in CHANNELS else
                      f"expected one of {', '.join(map(repr, CHANNELS))}, got {v!r}")
-    step_timeout = c.get("step_timeout", (int, float), Case.step_timeout, check=_positive)
+    step_timeout = c.get("step_timeout", (int, float), CouplingSpec.step_timeout, check=_positive)
     c.finish()
     tm = _Reader(path, "time", top.get("time", dict))
     start = tm.get("start", (int, float), 0.0, check=_finite)
@@ -453,10 +535,12 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
         raise out.err("snapshots", f"expected a list of times within [{start}, {end}], got {snaps!r}")
     out.finish()
     top.finish()
+    coupling = CouplingSpec(dt=float(dt), order=order, loads=loads, support_radius=float(support),
+                            normal_cos_min=float(cosmin), scheme=scheme, implicit=implicit,
+                            check_stability=check_stability, channels=channels,
+                            step_timeout=float(step_timeout))
+    output = OutputSpec(dir=Path(output_dir) if output_dir else Path(odir), every=every, plots=plots,
+                        fields=fields, snapshots=tuple(float(s) for s in snaps))
     return Case(path=path, text=text, name=name, description=description, structure=structure,
-                fluid=fluid, dt=float(dt), start=float(start), end=float(end), order=order,
-                loads=loads, support=float(support), normal_cos_min=float(cosmin), scheme=scheme,
-                implicit=implicit, check_stability=check_stability, channels=channels,
-                step_timeout=float(step_timeout), probes=probes,
-                output_dir=Path(output_dir) if output_dir else Path(odir), every=every,
-                plots=plots, fields=fields, snapshots=tuple(float(s) for s in snaps))
+                fluid=fluid, coupling=coupling, time=TimeSpec(float(start), float(end)),
+                probes=tuple(probes), output=output, data=copy.deepcopy(data))

@@ -191,7 +191,7 @@ def _main(argv=None) -> int:
             from .checkpoint import load
             resume = load(args.resume)
             case, paths = resume.case, resume.fmu_paths()
-            case.output_dir = Path(args.resume)
+            case = case.replace({"output.dir": str(Path(args.resume))})
             every = every or resume.every
         else:
             if args.out:

@@ -11,7 +11,11 @@ Layout (T = recorded steps)::
     /balance/force_fluid        (T, 3)    N, -sum(p A n) over the fluid elements
     /balance/force_structure    (T, 3)    N, total load applied to the structure
     /energy/<name>              (T,)      J, scalar energy outputs of the units
+    /structure/cells, /fluid/nodes, /fluid/cells   the meshes baked into our FMUs (if any)
     attrs: case (text), case_name, structure_fmu/guid, fluid_fmu/guid, ...
+
+:func:`series_layout` and :func:`static_layout` declare it (the recorder, orchestrator/recorder.py,
+fills it); ``[output] fields = false`` leaves out the per-step fields (u, v, p, p_inc, p_sca).
 
 The file is opened in SWMR mode. Steps are buffered in memory and written in blocks (``/time``
 last), flushed at least every ``flush_seconds`` of wall time and always when the writer is closed —
@@ -30,6 +34,36 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+
+
+#: fluid output fields recorded when the fluid FMU has them (and ``[output] fields`` is on)
+OPTIONAL_FLUID_FIELDS = ("p_inc", "p_sca")
+
+
+def series_layout(probes, energies, n: int, m: int, *, fields: bool, fluid_fields=()) -> dict:
+    """{dataset path: per-step shape} of a run: ``probes`` (names), ``energies`` (names of the
+    units' scalar energy outputs), n structure points, m fluid elements; with ``fields`` the
+    structure's u, v and the fluid's p plus ``fluid_fields`` (of OPTIONAL_FLUID_FIELDS)."""
+    series = {f"probes/{p}": () for p in probes}
+    series.update({"balance/force_fluid": (3,), "balance/force_structure": (3,),
+                   "energy/W_interface": ()})
+    series.update({f"energy/{e}": () for e in energies})
+    if fields:
+        series.update({"structure/u": (n, 3), "structure/v": (n, 3), "fluid/p": (m,)})
+        series.update({f"fluid/{k}": (m,) for k in fluid_fields})
+    return series
+
+
+def static_layout(xs, ns, As, xf, nf, Af, structure_mesh=None, fluid_mesh=None) -> dict:
+    """{dataset path: array} of the constant data: the structure points (x0, n0, area), the fluid
+    elements (xc, nc, area) and the (points, cells) meshes baked into our FMUs, if given."""
+    static = {"structure/x0": xs, "structure/n0": ns, "structure/area": As,
+              "fluid/xc": xf, "fluid/nc": nf, "fluid/area": Af}
+    if structure_mesh is not None:
+        static["structure/cells"] = structure_mesh[1]
+    if fluid_mesh is not None:
+        static["fluid/nodes"], static["fluid/cells"] = fluid_mesh
+    return static
 
 
 class ResultsWriter:

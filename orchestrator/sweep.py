@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .case import Case, CaseError, case_from_dict, read_case_data
+from .case import Case, CaseError, case_from_dict, read_case_data, set_key
 
 MODES = ("grid", "zip")
 #: thread-count variables set in every LocalCluster worker before it starts (BLAS, OpenMP, numba)
@@ -141,33 +141,6 @@ def _tomlish(v) -> str:
     return json.dumps(v)
 
 
-def _set_key(data: dict, key: str, value, where: str):
-    """Set the dotted ``key`` of the case table ``data`` (creating missing tables; list items by
-    index, e.g. ``probes.0.point``)."""
-    parts = key.split(".")
-    if any(not p for p in parts):
-        raise SweepError(f"{where}: key {key!r}: expected dotted names like 'fluid.parameters.P0'")
-    node = data
-    for i, p in enumerate(parts[:-1]):
-        here = ".".join(parts[:i + 1])
-        if isinstance(node, list):
-            if not p.isdigit() or int(p) >= len(node):
-                raise SweepError(f"{where}: key {key!r}: {here!r}: no item {p} "
-                                 f"(the list has {len(node)})")
-            node = node[int(p)]
-        elif isinstance(node, dict):
-            node = node.setdefault(p, {})
-        if not isinstance(node, (dict, list)):
-            raise SweepError(f"{where}: key {key!r}: {here!r} is a {type(node).__name__}, not a table")
-    last = parts[-1]
-    if isinstance(node, list):
-        if not last.isdigit() or int(last) >= len(node):
-            raise SweepError(f"{where}: key {key!r}: no item {last} (the list has {len(node)})")
-        node[int(last)] = value
-    else:
-        node[last] = value
-
-
 def shipped_sweeps() -> dict[str, Path]:
     """Example sweep files installed with the package (orchestrator/sweeps), by name."""
     from importlib import resources
@@ -243,7 +216,7 @@ def load_sweep(path, *, output_dir=None) -> Sweep:
         if key in FIXED_KEYS or key.startswith("charge.") or any(v.key == key for v in vary):
             raise sw.err("set", f"{key!r}: cannot be set here (varied, a charge key or decided by "
                                 "the sweep)")
-        _set_key(base_data, key, fixed[key], f"{path}: [sweep] set")
+        set_key(base_data, key, fixed[key], f"{path}: [sweep] set", error=SweepError)
     sweep = Sweep(path=path, name=name, base=base_path, mode=mode, vary=vary, output_dir=root,
                   retries=retries, fixed=fixed)
     combos = (list(itertools.product(*(v.values for v in vary))) if mode == "grid"
@@ -265,7 +238,8 @@ def _member(sweep, mname, values, base_path, base_text, base_data, charge_tab) -
         if key.startswith("charge."):
             charge[key[7:]] = val
         else:
-            _set_key(data, key, copy.deepcopy(val), f"{where} ({key} = {_tomlish(val)})")
+            set_key(data, key, copy.deepcopy(val), f"{where} ({key} = {_tomlish(val)})",
+                    error=SweepError)
     geo = None
     if charge is not None:
         geo = _apply_charge(data, charge, values, where, sweep.path)
@@ -463,7 +437,7 @@ def run_member(payload: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - every member error is reported by name in sweep.csv
         rec["message"] = f"{type(exc).__name__}: {exc}"
         rec["wall_time"] = time.perf_counter() - tic
-        _mark_failed(Path(case.output_dir) / "summary.json", rec["message"])
+        _mark_failed(Path(case.output.dir) / "summary.json", rec["message"])
     return rec
 
 
@@ -493,7 +467,7 @@ def _member_digest(m: Member) -> str:
 
 def _completed(m: Member) -> dict | None:
     """The record of a member already completed in its folder (same member text), else None."""
-    d = Path(m.case.output_dir)
+    d = Path(m.case.output.dir)
     try:
         info = json.loads((d / "member.json").read_text())
         summ = json.loads((d / "summary.json").read_text())
@@ -601,7 +575,7 @@ def run_sweep(sweep: Sweep, *, scheduler=None, workers=None, resume=False, cache
             ucache = str(default_cache())
             futures = {}
             for m in todo:
-                d = Path(m.case.output_dir)
+                d = Path(m.case.output.dir)
                 d.mkdir(parents=True, exist_ok=True)
                 (d / "summary.json").unlink(missing_ok=True)
                 (d / "member.json").write_text(json.dumps(
@@ -723,7 +697,7 @@ def write_tables(state) -> dict:
               "status": counts, "interrupted": bool(state.get("interrupted")),
               "cluster": state.get("cluster"), "wall_time": time.perf_counter() - state["t0"],
               "build_time": state["prep"].get("build_time"), "operators": state["prep"]["operators"],
-              "members": [{"member": m.name, "values": m.values, "dir": str(m.case.output_dir),
+              "members": [{"member": m.name, "values": m.values, "dir": str(m.case.output.dir),
                            **records[m.name]} for m in sweep.members],
               "csv": str(root / "sweep.csv")}
     (root / "sweep.json").write_text(json.dumps(result, indent=1, default=_json_default))

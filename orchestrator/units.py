@@ -214,8 +214,8 @@ def open_units(case: Case, paths: dict[str, Path]) -> tuple[Unit, Unit, dict, di
     """(structure, fluid, their FMI parameter values): the two FMUs opened (not yet
     instantiated) with the case's channels and step timeout, and the case parameters mapped to
     FMI names (CaseError naming the file and table for a name the FMU does not have)."""
-    units = [Unit(paths[role], role, name=role, channels=case.channels,
-                  step_timeout=case.step_timeout) for role in ("structure", "fluid")]
+    units = [Unit(paths[role], role, name=role, channels=case.coupling.channels,
+                  step_timeout=case.coupling.step_timeout) for role in ("structure", "fluid")]
     values = [fmi_parameters(u, spec.parameters, f"{case.path}: [{u.name}.parameters]")
               for u, spec in zip(units, (case.structure, case.fluid))]
     return units[0], units[1], values[0], values[1]

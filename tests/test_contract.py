@@ -326,4 +326,4 @@ def test_case_channels_option(tmp_path):
                         ("packed = true", "memory")):
         path = tmp_path / "c.toml"
         path.write_text(base.replace("[coupling]", "[coupling]\n" + extra, 1))
-        assert load_case(path).channels == want
+        assert load_case(path).coupling.channels == want

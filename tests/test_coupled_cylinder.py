@@ -38,10 +38,8 @@ def _mesh(h):
 
 def run(tmp, cache, name, *, h=0.05, hf=None, loads="conservative", end=2e-3, tag="run"):
     case = load_case(name, output_dir=tmp / f"{name}_{tag}")
-    case.structure.mesh = _mesh(h)
-    if hf is not None:
-        case.fluid.mesh = _mesh(hf)
-    case.loads, case.end, case.plots = loads, end, False
+    case = case.replace({"structure.mesh": _mesh(h), **({"fluid.mesh": _mesh(hf)} if hf else {}),
+                         "coupling.loads": loads, "time.end": end, "output.plots": False})
     summary = run_case(case, cache=cache, progress=False)
     with open_results(summary["results"]) as f:
         t = f["time"][:]

@@ -25,9 +25,9 @@ PVBATCH_READ = Path(__file__).with_name("pvbatch_read.py")
 def short_run(tmp_path_factory, fmu_cache):
     out = tmp_path_factory.mktemp("outputs")
     case = load_case("paper_5_2_transverse", output_dir=out)
-    case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
-                           "element_size": 0.05}
-    case.end, case.every, case.snapshots = 60e-6, 5, (20e-6, 60e-6)
+    case = case.replace({"structure.mesh": {"generator": "capped_cylinder", "length": 1.2,
+                                            "radius": 0.1, "element_size": 0.05},
+                         "time.end": 60e-6, "output.every": 5, "output.snapshots": [20e-6, 60e-6]})
     return out, run_case(case, cache=fmu_cache, progress=False)
 
 
@@ -320,7 +320,7 @@ def test_interrupted_run_writes_viewer_files(tmp_path, fmu_cache, monkeypatch):
     import orchestrator.run as run_module
 
     case = load_case("taylor_plate", output_dir=tmp_path)
-    case.end, case.every = 200 * case.dt, 10
+    case = case.replace({"time.end": 200 * case.coupling.dt, "output.every": 10})
     step = run_module.Master.step
     calls = [0]
 
@@ -354,7 +354,7 @@ def test_run_without_fields_writes_probes_only(tmp_path, fmu_cache):
     for name in ("results.vtkhdf", "results.xdmf"):
         (tmp_path / name).write_text("from an earlier run")
     case = load_case("taylor_plate", output_dir=tmp_path)
-    case.end, case.every, case.fields = 20 * case.dt, 10, False
+    case = case.replace({"time.end": 20 * case.coupling.dt, "output.every": 10, "output.fields": False})
     s = run_case(case, cache=fmu_cache, progress=False, plots=False)
     assert s["vtkhdf"] is None and s["xdmf"] is None
     assert not (tmp_path / "results.vtkhdf").exists() and not (tmp_path / "results.xdmf").exists()

@@ -40,15 +40,15 @@ def main():
     ck.Checkpointer.after_step, ck.Checkpointer.restore = timed_save, timed_restore
     with tempfile.TemporaryDirectory() as tmp:
         case = load_case(args.case, output_dir=Path(tmp) / "run")
-        case.end, case.plots, case.snapshots = case.start + args.steps * case.dt, False, ()
+        case = case.replace({"time.end": case.time.start + args.steps * case.coupling.dt,
+                             "output.plots": False, "output.snapshots": []})
         s = run_case(case, progress=False, checkpoint_every=args.every)
         size = (Path(tmp) / "run" / ck.FILE).stat().st_size
         per_step = (s["timers"]["fluid"] + s["timers"]["structure"] + s["timers"]["exchange"]
                     + s["timers"]["mapping"]) / args.steps
         resume = ck.load(Path(tmp) / "run")
-        resume.case.output_dir = Path(tmp) / "run"
         tic = time.perf_counter()
-        run_case(resume.case, progress=False, paths=resume.fmu_paths(), checkpoint_every=None,
+        run_case(resume.case.replace({"output.dir": str(Path(tmp) / "run")}), progress=False, paths=resume.fmu_paths(), checkpoint_every=None,
                  resume=resume)
         t_resume = time.perf_counter() - tic
     print(f"{args.case}: checkpoint {size / 1e6:.2f} MB, "

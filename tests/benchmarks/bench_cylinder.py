@@ -29,13 +29,14 @@ from orchestrator.run import run_case
 
 def fmi_run(end, cache, out, h=None, operator_cache=1, dt=None):
     case = load_case("paper_5_1_longitudinal", output_dir=out)
-    case.end, case.plots = end, False
+    changes = {"time.end": end, "output.plots": False,
+               "fluid.parameters.operator_cache": bool(operator_cache)}
     if dt is not None:
-        case.dt = dt
-    case.fluid.parameters["operator_cache"] = operator_cache
+        changes["coupling.dt"] = dt
     if h is not None:
-        case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
-                               "element_size": h}
+        changes["structure.mesh"] = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
+                                     "element_size": h}
+    case = case.replace(changes)
     t = time.perf_counter()
     s = run_case(case, cache=cache, progress=False)
     s["wall"] = time.perf_counter() - t

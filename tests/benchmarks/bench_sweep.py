@@ -35,8 +35,7 @@ def sequential(members, out, cache, paths):
     setups = []
     t = time.perf_counter()
     for m in members:
-        m.case.output_dir = out / m.name
-        s = run_case(m.case, cache=cache, progress=False, paths=paths, plots=False)
+        s = run_case(m.case.replace({"output.dir": str(out / m.name)}), cache=cache, progress=False, paths=paths, plots=False)
         setups.append(s["timers"]["setup"])
     return time.perf_counter() - t, setups
 

@@ -28,11 +28,12 @@ def run(name, order, cache, outdir, *, structure_params=None):
     from orchestrator.run import run_case
 
     case = load_case(name, output_dir=Path(outdir) / f"{name}_{order}")
-    case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
-                           "element_size": 0.05}
-    case.structure.parameters.update(structure_params or {})
-    case.order, case.end, case.every = order, STEPS * case.dt, 1
-    case.plots, case.fields = False, False
+    case = case.replace({
+        "structure.mesh": {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
+                           "element_size": 0.05},
+        **{f"structure.parameters.{k}": v for k, v in (structure_params or {}).items()},
+        "coupling.order": order, "time.end": STEPS * case.coupling.dt, "output.every": 1,
+        "output.plots": False, "output.fields": False})
     summary = run_case(case, cache=cache, progress=False)
     with open_results(summary["results"]) as f:
         out = {f"probe/{k}": f["probes"][k][:] for k in f["probes"]}
