@@ -2,7 +2,7 @@
 
 An FMU is built from: the unit's thin slave script, the solver packages it needs (copied under a
 private package named after the FMU, so that two of our FMUs loaded in one process never share
-modules — docs/fmi.md §1), ``slavebase.py``, a copy of the contract, and the mesh and unit
+modules — docs/fmi.md §1), ``slavebase.py`` and its parts ``slave/``, a copy of the contract, and the mesh and unit
 configuration baked into ``resources/``. The build is keyed by a digest of all of these; an FMU whose
 inputs are unchanged is reused from the cache folder.
 """
@@ -62,7 +62,7 @@ class BuildError(RuntimeError):
 
 def _source_files(kind: UnitKind) -> list[Path]:
     files = [HERE / kind.slave, HERE / "slavebase.py", CONTRACT]
-    for pkg in kind.packages:
+    for pkg in ("slave", *kind.packages):
         files += sorted(p for p in (HERE / pkg).rglob("*")
                         if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc")
     return files
@@ -114,6 +114,8 @@ def build_fmu(kind_name: str, mesh: SurfaceMesh, cache_dir, *, config: dict | No
         pkg.mkdir()
         (pkg / "__init__.py").write_text(f'"""Private solver package of FMU {ident}."""\n')
         shutil.copy2(HERE / "slavebase.py", pkg / "slavebase.py")
+        shutil.copytree(HERE / "slave", pkg / "slave",
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         shutil.copy2(CONTRACT, pkg / "interface_contract.py")
         for name in kind.packages:
             shutil.copytree(HERE / name, pkg / name,

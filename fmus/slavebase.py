@@ -18,23 +18,21 @@ A unit subclass provides (docs/fmi.md §2):
     x0/n0/area of the mesh nodes or xc/nc/area of its cells), ``n_items()``, ``advance(t, dt)``,
     ``publish()``, ``experiment()`` -> (stopTime, stepSize) of the DefaultExperiment.
 
+The concerns other than the variables live in ``fmus/slave/`` (bundled with this module):
+``params`` (:class:`Param` declarations), ``channels`` (packed/memory field channels),
+``lifecycle`` (parameter checks, initialization, steps, state) and ``xml`` (the model description).
+
 Heavy work happens in ``exit_initialization_mode`` (pythonfmu instantiates the class once at build
 time to write the XML, and the module top level runs at every instantiation).
 """
 from __future__ import annotations
 
-import ctypes
 import json
-import pickle
-import traceback
-from dataclasses import dataclass
 from pathlib import Path
-from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
-from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer,
-                       Real, String)
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, String
+from pythonfmu.enums import Fmi2Initial
 
 try:  # inside a built FMU the contract is bundled next to this module
     from . import interface_contract as contract
@@ -42,73 +40,13 @@ except ImportError:  # in the source tree
     from interface import contract
 
 from .geometry.mesh import SurfaceMesh
+from .slave.channels import ChannelsMixin
+from .slave.lifecycle import LifecycleMixin
+from .slave.params import POSITIVE, Param
+from .slave.xml import XmlMixin
 
 
-@dataclass(frozen=True)
-class Param:
-    """An FMI parameter of a unit (causality parameter, variability fixed); the unit owns its
-    validation.
-
-    ``kind`` is "Real" (stored in the numeric store, has a unit), "Integer", "Boolean" (a switch:
-    :func:`flag`) or "String"; ``choices`` the allowed values of a String, ``bounds`` the interval a
-    Real or Integer must lie in ("(0, inf)", "[0, 0.5)": :func:`interface.contract.bounds_problem`).
-    Both go into the model description (``VendorAnnotations/Tool[@name="undex-cosim"]/Unit/
-    Parameter/@allowed`` and ``@bounds``, see ``undex params``); the slave checks them, and the
-    finiteness of every Real, when it builds its solver, and ``undex build``/``undex run`` check a
-    case's values against them before anything is instantiated.
-    """
-
-    name: str
-    start: float | int | str | bool
-    unit: str
-    description: str
-    kind: str = "Real"
-    choices: tuple = ()
-    bounds: str = ""
-
-    def problem(self, value) -> str | None:
-        """None if ``value`` is acceptable, else what was expected (without the name)."""
-        if self.kind == "String":
-            return None if not self.choices or value in self.choices else \
-                f"expected one of {', '.join(map(repr, self.choices))}, got {value!r}"
-        if self.kind == "Boolean":
-            return None
-        if not np.isfinite(value):
-            return f"expected a finite number, got {value!r}"
-        return contract.bounds_problem(value, self.bounds)
-
-
-def flag(name: str, start: bool, description: str) -> Param:
-    """An on/off switch: an FMI Boolean parameter."""
-    return Param(name, bool(start), "", description, kind="Boolean")
-
-
-def vector_params(name: str, default, unit: str, what: str) -> tuple[Param, ...]:
-    """The three Real parameters ``name[1..3]`` of a 3-vector parameter."""
-    return tuple(Param(f"{name}[{k}]", float(default[k - 1]), unit, f"{what}, {'xyz'[k - 1]}")
-                 for k in (1, 2, 3))
-
-
-POSITIVE, NON_NEGATIVE = "(0, inf)", "[0, inf)"
-
-
-#: incident plane exponential wave, shared by the fluids that have one
-PLANE_WAVE_PARAMS = (
-    Param("P0", 1.0e6, "Pa", "peak incident pressure at the standoff point", bounds=NON_NEGATIVE),
-    Param("theta", 1.0e-4, "s", "decay constant (0 = step wave)", bounds=NON_NEGATIVE),
-    Param("t0", 0.0, "s", "arrival time at the standoff point"),
-    *vector_params("direction", (1.0, 0.0, 0.0), "1", "plane-wave propagation direction"),
-    *vector_params("standoff", (0.0, 0.0, 0.0), "m", "standoff point (where the front is at t0)"),
-)
-
-_CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
-              "parameter": Fmi2Causality.parameter,
-              "calculatedParameter": Fmi2Causality.calculatedParameter}
-_VARIABILITY = {"constant": Fmi2Variability.constant, "continuous": Fmi2Variability.continuous,
-                "fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable}
-
-
-class UnitSlave(Fmi2Slave):
+class UnitSlave(ChannelsMixin, LifecycleMixin, XmlMixin, Fmi2Slave):
     """Contract-conforming slave base; see the module docstring."""
 
     role: str = ""
@@ -176,47 +114,7 @@ class UnitSlave(Fmi2Slave):
                 description=prm.description, getter=(lambda k=prm.name: self.other[k]),
                 setter=(lambda x, k=prm.name: self.other.__setitem__(k, x))))
             vr += 1
-        # packed channels (contract 1.2): one String per time-varying field, the whole field in one
-        # FMI call; an input's start value is "" (= unchanged, the Real start values)
-        self._packed = {}
-        for f in names:
-            if not contract.packable(f):
-                continue
-            self._packed[vr] = (f, self.fields[f.name].reshape(-1))
-            inp = f.causality == "input"
-            self._place(vr, String(
-                contract.packed_name(f), causality=_CAUSALITY[f.causality],
-                variability=Fmi2Variability.discrete, start="" if inp else None,
-                description=f"all of {f.name} in one value: float64 little-endian as hex text",
-                getter=(lambda v=vr: self.get_string([v])[0]),
-                setter=(lambda x, v=vr: self.set_string([v], [x])) if inp else None))
-            vr += 1
-        # memory channels (contract 1.3): three Integers per time-varying field locating a float64
-        # buffer; an output reports its view into the store (which never moves), an input copies the
-        # host's buffer into the field as soon as its size is set
-        self._memory = {}            # vr -> (field name, part 0..2)
-        self._mem_in, self._mem_out = {}, {}    # input: field -> [lo, hi, size]; output: vr -> value
-        for f in names:
-            if not contract.packable(f):
-                continue
-            view = self.fields[f.name]
-            inp = f.causality == "input"
-            if inp:
-                self._mem_in[f.name] = [0, 0, 0]
-            where = ("the low 32 bits of the address of", "the high 32 bits of the address of",
-                     "the size in bytes of")
-            where_out = (*contract.split_address(view.ctypes.data), view.nbytes)
-            for part, vname in enumerate(contract.memory_names(f)):
-                self._memory[vr] = (f.name, part)
-                if not inp:
-                    self._mem_out[vr] = where_out[part]
-                self._place(vr, Integer(
-                    vname, causality=_CAUSALITY[f.causality], variability=Fmi2Variability.discrete,
-                    start=0 if inp else None,
-                    description=f"{where[part]} a float64 buffer holding all of {f.name}",
-                    getter=(lambda v=vr: self.get_integer([v])[0]),
-                    setter=(lambda x, v=vr: self.set_integer([v], [x])) if inp else None))
-                vr += 1
+        vr = self._add_channels(names, vr)
         self._n = n
         self._place(vr, Integer(
             spec.count, causality=Fmi2Causality.output, variability=Fmi2Variability.constant,
@@ -225,25 +123,6 @@ class UnitSlave(Fmi2Slave):
     def _place(self, vr, var):
         var.value_reference = vr
         self.vars[vr] = var
-
-    def _register_reals(self):
-        """Insert the Real variables' pythonfmu objects before the others (value-reference order)."""
-        if 0 in self.vars:
-            return
-        others = list(self.vars.items())
-        self.vars.clear()
-        for vr, (vname, caus, var, _unit, _desc) in enumerate(self._defs):
-            initial = None
-            if caus == "output" and var == "constant":
-                initial = Fmi2Initial.exact
-            elif caus == "calculatedParameter":
-                initial = Fmi2Initial.calculated
-            self._place(vr, Real(
-                vname, causality=_CAUSALITY[caus], variability=_VARIABILITY[var], initial=initial,
-                description=None, getter=(lambda i=vr: float(self.store[i])),
-                setter=(None if var == "constant" or caus == "calculatedParameter" else (lambda x, i=vr: self._set(i, x)))))
-        for vr, v in others:
-            self.vars[vr] = v
 
     # --- unit hooks -------------------------------------------------------------------------------
     def n_items(self) -> int:
@@ -326,202 +205,3 @@ class UnitSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         self.store[self._index(vrs)] = values
-
-    def get_string(self, vrs):
-        out = []
-        for vr in vrs:
-            hit = self._packed.get(vr)
-            out.append(contract.pack(hit[1]) if hit is not None else super().get_string([vr])[0])
-        return out
-
-    def set_string(self, vrs, values):
-        rest = []
-        for vr, text in zip(vrs, values):
-            hit = self._packed.get(vr)
-            if hit is None:
-                rest.append((vr, text))
-            elif text:                        # "" (the start value) leaves the field unchanged
-                f, dest = hit
-                try:
-                    dest[...] = np.frombuffer(contract.unpack(text, dest.size, contract.packed_name(f)))
-                except ValueError as exc:
-                    self._bad_input(str(exc))
-        if rest:
-            super().set_string([vr for vr, _ in rest], [x for _, x in rest])
-
-    def get_integer(self, vrs):
-        try:   # the usual request: memory-channel outputs only (their values never change)
-            return [self._mem_out[vr] for vr in vrs]
-        except KeyError:
-            pass
-        out = []
-        for vr in vrs:
-            hit = self._memory.get(vr)
-            if vr in self._mem_out:
-                out.append(self._mem_out[vr])
-            elif hit is not None:                     # an input reads back what the host set
-                out.append(self._mem_in[hit[0]][hit[1]])
-            else:
-                out.append(super().get_integer([vr])[0])
-        return out
-
-    def set_integer(self, vrs, values):
-        rest, ready = [], []
-        for vr, x in zip(vrs, values):
-            hit = self._memory.get(vr)
-            if hit is None or hit[0] not in self._mem_in:
-                rest.append((vr, x))
-                continue
-            name, part = hit
-            self._mem_in[name][part] = int(x)
-            if part == 2:
-                ready.append(name)
-        for name in ready:           # copy the host's buffer now: it need not outlive this call
-            lo, hi, size = self._mem_in[name]
-            if size == 0:
-                continue
-            view = self.fields[name]
-            address = contract.join_address(lo, hi)
-            if size != view.nbytes or address == 0:
-                what = (f"expected {view.nbytes} bytes ({view.size} float64 values), got {size}"
-                        if size != view.nbytes else "the buffer address is 0 (base.lo/base.hi not set)")
-                self._bad_input(f"{contract.memory_names(contract.ROLES[self.role].field(name))[2]}: {what}")
-                continue
-            ctypes.memmove(view.ctypes.data, address, size)
-        if rest:
-            super().set_integer([vr for vr, _ in rest], [x for _, x in rest])
-
-    def _bad_input(self, msg):
-        """A malformed input value: reported at once, the field left unchanged, and the next
-        exitInitializationMode/doStep fails with it (a Python exception escaping a setter would make
-        pythonfmu return fmi2Fatal, after which no FMI call is allowed)."""
-        msg = f"{self.modelName}: {msg}"
-        self.log(msg, status=Fmi2Status.error)
-        self._input_error = self._input_error or msg
-
-    def _check_inputs(self):
-        msg, self._input_error = self._input_error, None
-        if msg:
-            raise ValueError(f"rejected input: {msg.split(': ', 1)[1]}")
-
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._t0 = start_time
-
-    def declared_parameters(self) -> tuple[Param, ...]:
-        """``parameters`` and, as Params, the contract's scalar parameter fields this unit has
-        (rho, c) with their ``field_bounds``."""
-        spec = contract.ROLES[self.role]
-        extra = tuple(Param(f.name, self.field_defaults.get(f.name, 0.0), f.unit, f.description,
-                            bounds=self.field_bounds.get(f.name, ""))
-                      for f in spec.fields if f.name in self.fields and f.causality == "parameter"
-                      and f.shape == "scalar")
-        return tuple(self.parameters) + extra
-
-    def _check_parameters(self):
-        """Every parameter within its declared choices/bounds, every Real finite (ValueError
-        naming the first that is not)."""
-        for prm in self.declared_parameters():
-            v = self.param(prm.name)
-            msg = prm.problem(v)
-            if msg:
-                raise ValueError(f"{prm.name}: {msg}")
-
-    def exit_initialization_mode(self):
-        try:
-            self._check_inputs()
-            self._check_parameters()
-            self.solver = self.make_solver()
-            self.publish()
-        except Exception as exc:  # reported through the FMI logger, status error
-            self._fail("initialization", exc)
-            raise
-
-    def do_step(self, current_time, step_size):
-        try:
-            self._check_inputs()
-            self.advance(current_time, step_size)
-            self.publish()
-        except Exception as exc:
-            self._fail(f"doStep(t={current_time:.9g}, dt={step_size:.3g})", exc)
-            return False
-        return True
-
-    def _fail(self, where, exc):
-        msg = f"{self.modelName}: {where} failed: {type(exc).__name__}: {exc}"
-        self.log(msg + "\n" + traceback.format_exc(), status=Fmi2Status.error)
-
-    # --- state save / restore (deep copies; pickle serialization) -----------------------------------------
-    def _get_fmu_state(self):
-        return {"store": self.store.copy(), "other": dict(self.other),
-                "solver": None if self.solver is None else self.solver.get_state()}
-
-    def _set_fmu_state(self, state):
-        self.store[...] = state["store"]
-        self.other.update(state["other"])
-        if state["solver"] is not None:
-            self.solver.set_state(state["solver"])
-
-    # --- model description: units, InitialUnknowns (pythonfmu 0.7 writes neither) ----------------------
-    def experiment(self) -> tuple[float, float]:
-        """(stopTime, stepSize) s of the model description's DefaultExperiment (startTime 0), for
-        hosts that run the FMU alone (``fmpy simulate``). Fluids: the incident wave crosses the
-        body (bounding-box diagonal L at the sound speed c) and decays for five decay constants,
-        stop = t0 + L/c + 5 theta, in steps of min(h/c, theta/100) (h = smallest cell's square
-        root of area: the front crosses a cell in no less than a step). Structures override it."""
-        m = self.mesh
-        c = float(self.fields["c"][0]) if "c" in self.fields else self.field_defaults["c"]
-        L = float(np.linalg.norm(np.ptp(m.points, axis=0)))
-        h = float(np.sqrt(m.cell_areas().min()))
-        theta = self.param("theta") if "theta" in self.param_index else 0.0
-        t0 = self.param("t0") if "t0" in self.param_index else 0.0
-        step = min(h / c, theta / 100.0) if theta > 0 else h / c
-        return max(t0, 0.0) + L / c + 5.0 * theta, step
-
-    def to_xml(self, model_options=dict()):
-        self._register_reals()
-        stop, step = self.experiment()
-        step = float(f"{step:.2g}")
-        stop = float(f"{max(1, round(stop / step)) * step:.6g}")     # a whole number of steps
-        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=stop, step_size=step)
-        root = super().to_xml(model_options)
-        units = sorted({u for (_n, _c, _v, u, _d) in self._defs})
-        ud = Element("UnitDefinitions")
-        for u in units:
-            e = SubElement(ud, "Unit", name=u)
-            kg, m, s = contract.UNITS[u]
-            attrs = {k: str(v) for k, v in (("kg", kg), ("m", m), ("s", s)) if v}
-            SubElement(e, "BaseUnit", attrs)
-        root.insert(list(root).index(root.find("CoSimulation")) + 1, ud)
-        variables = root.find("ModelVariables")
-        for sv, (_n, _c, _v, unit, desc) in zip(variables, self._defs):
-            sv.find("Real").set("unit", unit)
-        if self.config.get("describe_variables", True):    # not per item: a field's name says it
-            for sv, (_n, caus, _v, unit, desc) in zip(variables, self._defs):
-                if desc and ("[" not in sv.get("name") or caus == "parameter"):
-                    sv.set("description", desc)
-        vendor = Element("VendorAnnotations")      # FMI 2.0: just before ModelVariables
-        tool = SubElement(SubElement(vendor, "Tool", name="undex-cosim"), "Unit",   # one element
-                          contract=contract.CONTRACT_VERSION, role=self.role)
-        for prm in self.declared_parameters():
-            if prm.choices or prm.bounds:
-                SubElement(tool, "Parameter", name=prm.name,
-                           **({"allowed": "|".join(str(c) for c in prm.choices)} if prm.choices else {}),
-                           **({"bounds": prm.bounds} if prm.bounds else {}))
-        root.insert(list(root).index(variables), vendor)
-        structure = root.find("ModelStructure")
-        outputs = [i for i, sv in enumerate(variables, start=1)
-                   if (sv.get("causality") == "output" and sv.get("variability") != "constant")
-                   or sv.get("causality") == "calculatedParameter"]
-        if outputs:
-            iu = SubElement(structure, "InitialUnknowns")
-            for i in outputs:
-                SubElement(iu, "Unknown", index=str(i))
-        return root
-
-    @staticmethod
-    def _fmu_state_to_bytes(state):
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
-
-    @staticmethod
-    def _fmu_state_from_bytes(state):
-        return pickle.loads(state)

@@ -37,8 +37,8 @@ from fmus.geometry.generators import CASE_GENERATORS
 
 #: our units per role (fmus.build.UNITS)
 OURS = {role: tuple(k for k, u in UNITS.items() if u.role == role) for role in ("structure", "fluid")}
-#: most communication steps a case may ask for: 1e9 steps of even 10 us each (two FMI calls and a
-#: mapping on a tiny mesh) are 3 hours; beyond it a case is a typo (a dt off by orders of magnitude)
+#: most communication steps a case may ask for (each is at least two FMI calls and a mapping);
+#: beyond it a case is a typo (a dt off by orders of magnitude)
 MAX_STEPS = 10**9
 
 

@@ -123,7 +123,8 @@ def _block(root, name, index, times, points, cells, point_data, cell_data, u=Non
 def _step_views(group, src, T, rows):
     """Virtual datasets ``group/<k>`` = rows [k*rows, (k+1)*rows) of ``src`` (same file), k < T.
 
-    h5py's low-level API: its high-level VirtualLayout costs about 1 ms per dataset."""
+    h5py's low-level API: its high-level VirtualLayout rebuilds its source list per dataset, which
+    dominates when there are thousands of steps."""
     rest = tuple(src.shape[1:])
     vspace = h5py.h5s.create_simple((rows, *rest))
     sspace = h5py.h5s.create_simple(tuple(src.shape))

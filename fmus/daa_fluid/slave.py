@@ -18,13 +18,14 @@ import numpy as np
 
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
+_params = import_module(_pkg + ".slave.params")
 _daa = import_module(_pkg + ".daa_fluid.daa")
 _incident = import_module(_pkg + ".wave.incident")
 IncidentWave = _incident.IncidentWave
-Param = _base.Param
+Param = _params.Param
 
 
-_vec = _base.vector_params
+_vec = _params.vector_params
 
 
 class DAAFluidSlave(_base.UnitSlave):
@@ -45,18 +46,18 @@ class DAAFluidSlave(_base.UnitSlave):
               kind="String", choices=("exponential", "charge", "table")),
         Param("explosive", "TNT", "", "explosive of the similitude laws (history = charge)",
               kind="String", choices=tuple(_incident.load_explosives())),
-        *_base.PLANE_WAVE_PARAMS,
-        Param("W", 1.0, "kg", "charge mass (history = charge)", bounds=_base.POSITIVE),
+        *_params.PLANE_WAVE_PARAMS,
+        Param("W", 1.0, "kg", "charge mass (history = charge)", bounds=_params.POSITIVE),
         *_vec("charge", (-1.0, 0.0, 0.0), "m", "charge (source) point"),
-        _base.flag("afterflow", True, "afterflow velocity term for spherical waves"),
-        _base.flag("free_surface", False, "free-surface image (surface cutoff)"),
+        _params.flag("afterflow", True, "afterflow velocity term for spherical waves"),
+        _params.flag("free_surface", False, "free-surface image (surface cutoff)"),
         *_vec("surface_point", (0.0, 0.0, 10.0), "m", "a point of the free surface"),
         *_vec("surface_normal", (0.0, 0.0, 1.0), "1", "upward free-surface normal"),
-        _base.flag("cavitation", False, "cavitation floor on the total absolute pressure"),
+        _params.flag("cavitation", False, "cavitation floor on the total absolute pressure"),
         Param("p_atm", 101325.0, "Pa", "atmospheric pressure"),
         Param("p_vapour", 2300.0, "Pa", "vapour pressure (cavitation floor)"),
         Param("gravity", 9.81, "m/s2", "gravity (hydrostatic pressure below the free surface)"),
-        _base.flag("operator_cache", True, "reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
+        _params.flag("operator_cache", True, "reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
               "(default ~/.cache/undex-cosim/fmus/bem); false: always assemble"),
     )
 

@@ -10,6 +10,7 @@ import numpy as np
 
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
+_params = import_module(_pkg + ".slave.params")
 PlaneWaveFluid = import_module(_pkg + ".plane_wave").PlaneWaveFluid
 IncidentWave = import_module(_pkg + ".wave.incident").IncidentWave
 
@@ -18,7 +19,7 @@ class PlaneWaveSlave(_base.UnitSlave):
     role = "fluid"
     optional_fields = ("u", "v", "un", "vn", "p_inc", "p_sca", "W_fluid", "rho", "c")
     outputs = {"p": "p", "p_inc": "p_inc", "p_sca": "p_sca", "W_fluid": "work"}
-    parameters = _base.PLANE_WAVE_PARAMS
+    parameters = _params.PLANE_WAVE_PARAMS
 
     def make_solver(self):
         rho, c = self.param("rho"), self.param("c")

@@ -9,8 +9,9 @@ import numpy as np
 
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
+_params = import_module(_pkg + ".slave.params")
 RigidBody = import_module(_pkg + ".rigid_body").RigidBody
-Param = _base.Param
+Param = _params.Param
 
 
 class RigidBodySlave(_base.UnitSlave):
@@ -18,11 +19,11 @@ class RigidBodySlave(_base.UnitSlave):
     optional_fields = ("p", "f", "m_area", "E_kin", "W_ext")
     outputs = {"u": "u", "v": "v", "E_kin": "kinetic_energy", "W_ext": "work"}
     parameters = (
-        Param("mass", 0.0, "kg", "total mass; 0 = surface_density * wet area", bounds=_base.NON_NEGATIVE),
+        Param("mass", 0.0, "kg", "total mass; 0 = surface_density * wet area", bounds=_params.NON_NEGATIVE),
         Param("surface_density", 100.0, "kg/m2", "mass per wet area (used when mass = 0)",
-              bounds=_base.POSITIVE),
-        _base.flag("fixed", False, "infinitely heavy (never moves)"),
-        _base.flag("rotational", False, "also integrate rigid rotation"),
+              bounds=_params.POSITIVE),
+        _params.flag("fixed", False, "infinitely heavy (never moves)"),
+        _params.flag("rotational", False, "also integrate rigid rotation"),
     )
 
     def experiment(self):

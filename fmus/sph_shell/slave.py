@@ -10,6 +10,7 @@ import os
 from importlib import import_module
 
 import numpy as np
+from pythonfmu.enums import Fmi2Status
 
 # In a co-simulation the shell's kernel threads alternate with the other unit's (the fluid's
 # OpenBLAS threads): idle OpenMP threads must sleep, not spin, or each side steals the other's cores
@@ -19,9 +20,10 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
+_params = import_module(_pkg + ".slave.params")
 _shell = import_module(_pkg + ".sph_shell")
 _mat = import_module(_pkg + ".sph_shell.material")
-Param = _base.Param
+Param = _params.Param
 
 
 class SPHShellSlave(_base.UnitSlave):
@@ -29,17 +31,17 @@ class SPHShellSlave(_base.UnitSlave):
     optional_fields = ("p", "f", "m_area", "E_kin", "E_int", "E_plastic", "W_ext")
     outputs = {"u": "u", "v": "v"}
     parameters = (
-        Param("E", 210.0e9, "Pa", "Young's modulus", bounds=_base.POSITIVE),
+        Param("E", 210.0e9, "Pa", "Young's modulus", bounds=_params.POSITIVE),
         Param("nu", 0.3, "1", "Poisson's ratio", bounds="[0, 0.5)"),
-        Param("density", 7850.0, "kg/m3", "material density", bounds=_base.POSITIVE),
-        Param("thickness", 0.01, "m", "shell thickness", bounds=_base.POSITIVE),
-        Param("sigma_y", 0.0, "Pa", "initial yield stress (0 = elastic)", bounds=_base.NON_NEGATIVE),
-        Param("H", 0.0, "Pa", "linear isotropic hardening modulus", bounds=_base.NON_NEGATIVE),
+        Param("density", 7850.0, "kg/m3", "material density", bounds=_params.POSITIVE),
+        Param("thickness", 0.01, "m", "shell thickness", bounds=_params.POSITIVE),
+        Param("sigma_y", 0.0, "Pa", "initial yield stress (0 = elastic)", bounds=_params.NON_NEGATIVE),
+        Param("H", 0.0, "Pa", "linear isotropic hardening modulus", bounds=_params.NON_NEGATIVE),
         Param("n_layers", 5, "", "through-thickness integration points", kind="Integer",
               bounds="[1, inf)"),
         Param("stress_points", "two_per_cell", "", "stress-point layout: two_per_cell | cell_centre",
               kind="String", choices=("two_per_cell", "cell_centre")),
-        Param("support", 2.0, "1", "MLS support radius / particle spacing", bounds=_base.POSITIVE),
+        Param("support", 2.0, "1", "MLS support radius / particle spacing", bounds=_params.POSITIVE),
         Param("hourglass", 0.0, "1", "hourglass penalty (cell_centre layout)"),
         Param("shear_stabilization", 0.0, "1",
               "alpha of the transverse-shear factor t^2/(t^2 + alpha h^2) against shear locking (0 = off)"),
@@ -95,7 +97,7 @@ class SPHShellSlave(_base.UnitSlave):
         shell.initialize(0.0 if self._t0 is None else self._t0)
         if _shell.shell.KERNELS != "numba":
             self.log("sph_shell: numba is not installed: the time loop runs its numpy/scipy form "
-                     "(same results, slower; pip install numba for the compiled parallel kernels)", status=_base.Fmi2Status.warning)
+                     "(same results, slower; pip install numba for the compiled parallel kernels)", status=Fmi2Status.warning)
         self.fields["m_area"][:] = shell.rho * shell.thickness
         self.log(f"sph_shell: {shell.n} particles, {shell.n_stress} stress points, stable dt "
                  f"{shell.stable_dt:.3e} s, rotary-inertia factor {shell.rotary_inertia_factor:.3g}")

@@ -29,7 +29,7 @@ from orchestrator.run import run_case
 
 def fmi_run(end, cache, out, h=None, operator_cache=1, dt=None):
     case = load_case("paper_5_1_longitudinal", output_dir=out)
-    changes = {"time.end": end, "output.plots": False,
+    changes = {"time.end": end, "output.plots": False, "output.snapshots": [],
                "fluid.parameters.operator_cache": bool(operator_cache)}
     if dt is not None:
         changes["coupling.dt"] = dt
