@@ -129,12 +129,14 @@ class Case:
         """This case with the case-file keys ``changes`` ({dotted key: value}, e.g.
         ``{"time.end": 1e-3, "structure.mesh": {...}, "output.dir": "out"}``) set, validated as a
         case file is (CaseError naming the file and key). The case text gets a comment line per
-        change; the output folder stays unless ``output.dir`` is changed."""
+        change but ``output.dir`` (where results go, like ``--out``, is not part of the case); the
+        output folder stays unless ``output.dir`` is changed."""
         data = copy.deepcopy(self.data)
         for key, value in changes.items():
             set_key(data, key, copy.deepcopy(value), f"{self.path}: replace")
-        lines = [f"# {k} = {json.dumps(v, default=str)}  (Case.replace)" for k, v in changes.items()]
-        text = self.text.rstrip("\n") + "\n\n" + "\n".join(lines) + "\n"
+        lines = [f"# {k} = {json.dumps(v, default=str)}  (Case.replace)" for k, v in changes.items()
+                 if k != "output.dir"]
+        text = self.text if not lines else self.text.rstrip("\n") + "\n\n" + "\n".join(lines) + "\n"
         out = None if "output.dir" in changes else self.output.dir
         if "output.dir" in changes:
             data["output"]["dir"] = str(changes["output.dir"])
