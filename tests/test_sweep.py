@@ -197,7 +197,9 @@ def test_member_with_a_bad_value_fails_alone(tmp_path, fmu_cache, cluster):
 
 
 @pytest.mark.parametrize("key, value, named", [
-    ("structure.parameters.thickness", -0.01, "[structure.parameters] thickness"),
+    # a value out of the range the unit declares (rigid_body: surface_density > 0)
+    ("structure.parameters.surface_density", -1.0,
+     "[structure.parameters] surface_density: expected a finite number > 0"),
     ("coupling.order", "backwards", "[coupling] order"),
     ("fluid.parameters.no_such_parameter", 1.0, "no parameter 'no_such_parameter'"),
 ])
