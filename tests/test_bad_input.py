@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import signal
 import struct
 import subprocess
@@ -189,6 +190,45 @@ def test_bad_case_value(tmp_path, fmu_cache, base_fmus, no_build, desc, edit, ex
         assert text in err, err
     if "FMU" not in err:
         assert str(case) in err, err
+
+
+def test_old_support_key_is_read_with_a_warning(tmp_path):
+    """[coupling] support (the MLS radius, before it was called support_radius) still works, with a
+    FutureWarning; giving both is an error naming the key."""
+    from orchestrator.case import CaseError, load_case
+
+    data = _copy(BASE)
+    data["coupling"]["support"] = 2.0
+    with pytest.warns(FutureWarning, match="support_radius"):
+        assert load_case(write(tmp_path, data)).coupling.support_radius == 2.0
+    data["coupling"]["support_radius"] = 2.0
+    with pytest.raises(CaseError, match=r"\[coupling\] support: give support_radius only"):
+        load_case(write(tmp_path, data))
+
+
+def test_case_is_frozen_and_replace_validates(tmp_path):
+    """A Case cannot be changed after validation; Case.replace gives a changed copy, validated as
+    a case file (a bad value is a CaseError naming the file and key), the original untouched."""
+    import dataclasses
+
+    from orchestrator.case import CaseError, load_case
+
+    path = write(tmp_path, BASE)
+    case = load_case(path)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        case.coupling.dt = 1.0
+    new = case.replace({"time.end": 2.0e-5, "coupling.order": "structure_first",
+                        "fluid.parameters.theta": 2.0e-4})
+    assert (new.time.end, new.coupling.order, new.fluid.parameters["theta"]) == (
+        2.0e-5, "structure_first", 2.0e-4)
+    assert (case.time.end, case.coupling.order, case.fluid.parameters["theta"]) == (
+        1.0e-5, "fluid_first", 1.0e-4)
+    assert new.n_steps == 20 and "# time.end = 2e-05  (Case.replace)" in new.text
+    for changes, named in [({"time.end": -1.0}, "[time] end"),
+                           ({"coupling.order": "sideways"}, "[coupling] order"),
+                           ({"output.every": 0}, "[output] every")]:
+        with pytest.raises(CaseError, match=re.escape(f"{path}: {named}")):
+            case.replace(changes)
 
 
 def test_paths(tmp_path, fmu_cache, base_fmus, no_build):
