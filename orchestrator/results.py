@@ -158,15 +158,13 @@ class ResultsWriter:
         self.n = n
         self._last = time.monotonic()
 
-    def close(self, summary: dict | None = None) -> None:
+    def close(self) -> None:
+        """Write what is buffered and close the file (the run then adds its summary attribute)."""
         if self.f is None:
             return
         self.flush()
         self.f.close()
         self.f = None
-        if summary is not None:
-            with h5py.File(self.path, "r+") as f:
-                f.attrs["summary"] = json.dumps(summary, default=float)
 
 
 def open_results(path):

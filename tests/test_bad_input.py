@@ -444,14 +444,15 @@ def test_unit_checks_its_range_when_it_builds_its_solver(tmp_path, fmu_cache, pa
 
 def test_zero_yield_stress_runs_elastic(tmp_path, fmu_cache):
     """sigma_y = 0 is the shell's documented "elastic" (the case layer used to refuse it as
-    "expected a finite number > 0"): the case builds and runs, the clamped plate is strained and
-    no plastic work appears. A yield stress of 0 passed on to the material would be refused
-    ("expected an initial yield stress > 0 Pa"), and any finite one yields under this load
-    (0.1 MPa does within these 10 steps), so the test fails if sigma_y = 0 is not elastic."""
+    "expected a finite number > 0"): the case builds and runs, the plate (swept by an oblique
+    front, so it bends) is strained and no plastic work appears. A yield stress of 0 passed on to
+    the material would be refused ("expected an initial yield stress > 0 Pa"), and a finite one
+    yields under this load (0.1 MPa does within these 10 steps), so the test fails if sigma_y = 0
+    is not elastic."""
     import h5py
 
-    clamped = {"supports": [{"kind": "clamped", "axis": "y", "value": 0.5, "tol": 1e-6}]}
-    data = tomllib.loads(shell_case(tmp_path, {"sigma_y": 0.0}, clamped).read_text())
+    data = tomllib.loads(shell_case(tmp_path, {"sigma_y": 0.0}).read_text())
+    data["fluid"]["parameters"]["direction"] = [0.6, 0.8, 0.0]
     data["coupling"]["dt"], data["time"]["end"] = 1.0e-5, 1.0e-4    # rho c dt / m = 0.19
     rc, err = run_main(["run", write(tmp_path, data, "elastic.toml"), "--cache", fmu_cache,
                         "--out", tmp_path / "out", "--no-plots", "--no-progress"])
