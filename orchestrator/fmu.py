@@ -551,6 +551,16 @@ class Unit:
             if name not in mem:
                 self.set(name, x)
 
+    @property
+    def slave(self):
+        """The fmpy FMU2Slave of this unit, for raw FMI calls (None unless instantiated)."""
+        return self._fmu
+
+    def value_references(self, field: str) -> list[int]:
+        """Value references of the Real variables of contract field ``field``, in contract
+        (item-major) order."""
+        return list(self._vr[field])
+
     def get(self, field: str) -> np.ndarray:
         """Read a whole field into its buffer (returned; do not keep a reference across calls)."""
         buf = self.fields[field]

@@ -22,7 +22,8 @@ def assert_rollback_bit_identical(unit, name_in, name_out, seed=1, steps=8, save
     state = unit.get_state()
     first = run(save_at, steps)
     unit.set_state(state)
+    blob = unit.serialized_state()           # the state at save_at, serialized
     assert all(np.array_equal(x, y) for x, y in zip(first, run(save_at, steps)))
-    unit.set_state(unit._fmu.deSerializeFMUstate(unit._fmu.serializeFMUstate(state)))
+    unit.restore_serialized_state(blob)
     assert all(np.array_equal(x, y) for x, y in zip(first, run(save_at, steps)))
     unit.free_state(state)

@@ -224,14 +224,14 @@ def test_fast_channels_carry_the_real_variables(ours, role, channel):
         x = rng.standard_normal(len(vrs)) * 10.0 ** rng.integers(-300, 300, len(vrs))
         u.set(inp, x.reshape(u.fields[inp].shape))
         u.fields[inp][...] = -1.0
-        assert np.array_equal(u._fmu.getReal(vrs), x)
+        assert np.array_equal(u.slave.getReal(vrs), x)
         y = rng.standard_normal(len(vrs))
-        u._fmu.setReal(vrs, list(y))
+        u.slave.setReal(vrs, list(y))
         assert np.array_equal(u.get(inp).reshape(-1), y)      # an input reads back
         u.initialize()
         u.do_step(0.0, 1e-5)
         outs = [u.vars[nm].valueReference for nm in u.vars if re.fullmatch(rf"{out}\[[\d,]+\]", nm)]
-        assert np.array_equal(u.get(out).reshape(-1), u._fmu.getReal(outs))
+        assert np.array_equal(u.get(out).reshape(-1), u.slave.getReal(outs))
         assert np.abs(u.get(out)).max() > 0                   # a live output, not zeros
     finally:
         u.close()
@@ -257,9 +257,9 @@ def test_memory_channel_rejects_a_wrong_size_or_no_address(ours, bad, when):
                   else [0, 0, 24 * u.n])
         message = (f"memory.f.size: expected {24 * u.n} bytes ({3 * u.n} float64 values), got "
                    f"{24 * u.n + 8}" if bad == "size" else "memory.f.size: the buffer address is 0")
-        u._fmu.setInteger(vrs, values)
+        u.slave.setInteger(vrs, values)
         assert any(message in m for m in u.messages if m.startswith("[ERROR]")), u.messages
-        assert u._fmu.getReal([u.vars["f[1,1]"].valueReference]) == [1.0]
+        assert u.slave.getReal([u.vars["f[1,1]"].valueReference]) == [1.0]
         with pytest.raises(UnitError, match=re.escape(message)):
             u.initialize() if when == "initialization" else u.do_step(0.0, 1e-6)
     finally:

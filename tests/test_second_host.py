@@ -77,12 +77,12 @@ def run_fmpy(path, role, params, amp):
         for name, val in _inputs(role, u.n, amp, 0).items():
             u.set(name, val)
         u.initialize()
-        rows = [u._fmu.getReal(vrs)]
+        rows = [u.slave.getReal(vrs)]
         for k in range(N_STEPS):
             for name, val in _inputs(role, u.n, amp, k + 1).items():
                 u.set(name, val)
             u.do_step(*_times(k))
-            rows.append(u._fmu.getReal(vrs))
+            rows.append(u.slave.getReal(vrs))
         return _compared(u)[0], np.array(rows)
     finally:
         u.close()
@@ -92,7 +92,7 @@ def run_libcosim(path, role, params, amp):
     log_output_level(CosimLogLevel.ERROR)
     info = Unit(path, role)            # model description only (not instantiated)
     _, vrs = _compared(info)
-    field_vrs = {name: list(np.asarray(info._vr[name])) for name in info._vr}
+    field_vrs = {name: info.value_references(name) for name in info.fields}
     ex = CosimExecution.from_step_size(DT_NS)
     slave = CosimLocalSlave(fmu_path=str(path), instance_name="libcosim")
     idx = ex.add_local_slave(slave)
