@@ -2,7 +2,7 @@
 
 An FMU is built from: the unit's thin slave script, the solver packages it needs (copied under a
 private package named after the FMU, so that two of our FMUs loaded in one process never share
-modules — docs/fmi.md §1), ``slavebase.py``, a copy of the contract, and the mesh and unit
+modules — docs/fmi.md §1), ``slavebase.py`` and its parts ``slave/``, a copy of the contract, and the mesh and unit
 configuration baked into ``resources/``. The build is keyed by a digest of all of these; an FMU whose
 inputs are unchanged is reused from the cache folder.
 """
@@ -28,13 +28,15 @@ CONTRACT = HERE.parent / "interface" / "contract.py"
 
 @dataclass(frozen=True)
 class UnitKind:
-    """One of our units: its role, slave script and the solver packages bundled with it."""
+    """One of our units: its role, slave script, the solver packages bundled with it and the keys
+    of its build-time ``config`` table (a case's ``[structure.config]``/``[fluid.config]``)."""
 
     name: str
     role: str
     slave: str
     packages: tuple[str, ...]
     description: str
+    config_keys: tuple[str, ...] = ("describe_variables",)
 
 
 UNITS = {
@@ -42,14 +44,16 @@ UNITS = {
                            ("rigid_body", "geometry"),
                            "rigid body carrying wet-surface points"),
     "plane_wave": UnitKind("plane_wave", "fluid", "plane_wave/slave.py",
-                           ("plane_wave", "daa_fluid", "geometry"),
+                           ("plane_wave", "wave", "geometry"),
                            "plane-wave approximation fluid p = p_inc + rho*c*u_s"),
     "daa_fluid": UnitKind("daa_fluid", "fluid", "daa_fluid/slave.py",
-                          ("daa_fluid", "geometry"),
-                          "boundary-element DAA fluid (PWA, VMA, DAA1, DAA2, DAA2c)"),
+                          ("daa_fluid", "wave", "geometry"),
+                          "boundary-element DAA fluid (PWA, VMA, DAA1, DAA2, DAA2c)",
+                          ("pressure_table", "describe_variables")),
     "sph_shell": UnitKind("sph_shell", "structure", "sph_shell/slave.py",
                           ("sph_shell", "geometry"),
-                          "SPH Mindlin-Reissner shell (total Lagrangian, elastic/elastoplastic)"),
+                          "SPH Mindlin-Reissner shell (total Lagrangian, elastic/elastoplastic)",
+                          ("supports", "describe_variables")),
 }
 
 
@@ -59,7 +63,7 @@ class BuildError(RuntimeError):
 
 def _source_files(kind: UnitKind) -> list[Path]:
     files = [HERE / kind.slave, HERE / "slavebase.py", CONTRACT]
-    for pkg in kind.packages:
+    for pkg in ("slave", *kind.packages):
         files += sorted(p for p in (HERE / pkg).rglob("*")
                         if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc")
     return files
@@ -111,6 +115,8 @@ def build_fmu(kind_name: str, mesh: SurfaceMesh, cache_dir, *, config: dict | No
         pkg.mkdir()
         (pkg / "__init__.py").write_text(f'"""Private solver package of FMU {ident}."""\n')
         shutil.copy2(HERE / "slavebase.py", pkg / "slavebase.py")
+        shutil.copytree(HERE / "slave", pkg / "slave",
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         shutil.copy2(CONTRACT, pkg / "interface_contract.py")
         for name in kind.packages:
             shutil.copytree(HERE / name, pkg / name,

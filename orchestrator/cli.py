@@ -73,7 +73,7 @@ def _params(args) -> int:
     from pathlib import Path
 
     from interface.describe import describe_fmu, parameter_table, to_json
-    from .run import unit_reference_fmu
+    from .units import unit_reference_fmu
 
     if args.unit.lower().endswith((".fmu", ".xml")) or Path(args.unit).is_file():
         path = Path(args.unit)
@@ -155,7 +155,7 @@ def _main(argv=None) -> int:
     from .checkpoint import CheckpointError
     from .fmu import UnitError, UnitInputError
     from .errors import CouplingError, StabilityError
-    from .run import ContractError
+    from .units import ContractError
 
     try:
         if args.cmd == "check":
@@ -176,7 +176,7 @@ def _main(argv=None) -> int:
             return _sweep(args)
         from .case import check_folder, load_case
         if args.cmd == "build":
-            from .run import build_case
+            from .units import build_case
             case = load_case(args.case)
             for role, p in build_case(case, args.cache, force=args.force).items():
                 print(f"{role}: {p}")
@@ -190,7 +190,7 @@ def _main(argv=None) -> int:
             from .checkpoint import load
             resume = load(args.resume)
             case, paths = resume.case, resume.fmu_paths()
-            case.output_dir = Path(args.resume)
+            case = case.replace({"output.dir": str(Path(args.resume))})
             every = every or resume.every
         else:
             if args.out:

@@ -13,10 +13,6 @@ from .results import completed_steps, open_results
 #: warn when the rotary-inertia scaling lowers the mesh's shortest flexural waves by more than this
 ROTARY_SHIFT_WARN = 0.01
 
-#: results.h5 series of the rigid-body motion (global frame): mass-weighted mean u and v
-RIGID_SERIES = {"rigid/u": (3,), "rigid/v": (3,)}
-
-
 def rigid_weights(master) -> tuple[np.ndarray, str]:
     """Mass weights (n,) of the structure's points, summing to 1, and what they are: the points'
     mass m_area * area (kg) where the structure exposes a finite m_area, else the area (a uniform
@@ -31,7 +27,7 @@ def rigid_weights(master) -> tuple[np.ndarray, str]:
 
 def rigid_motion(master, weights) -> dict:
     """This step's rigid-body motion: the mass-weighted mean displacement and velocity (m, m/s,
-    global frame) of the structure's points, i.e. of its centre of mass (``RIGID_SERIES`` keys)."""
+    global frame) of the structure's points, i.e. of its centre of mass (the ``rigid/`` series of results.series_layout)."""
     return {"rigid/u": weights @ master.u_s, "rigid/v": weights @ master.v_s}
 
 

@@ -153,7 +153,7 @@ def test_two_fmus_in_one_process_run_their_own_code(fmu_cache):
 def test_state_restore_is_bit_identical(ours, role):
     u = Unit(ours[role], role)
     try:
-        params = {"surface_density": 20.0, "rotational": 1.0} if role == "structure" else {"theta": 1e-4}
+        params = {"surface_density": 20.0, "rotational": True} if role == "structure" else {"theta": 1e-4}
         u.instantiate(params)
         u.initialize()
         name_in, name_out = ("p", "v") if role == "structure" else ("v", "p")
@@ -224,14 +224,14 @@ def test_fast_channels_carry_the_real_variables(ours, role, channel):
         x = rng.standard_normal(len(vrs)) * 10.0 ** rng.integers(-300, 300, len(vrs))
         u.set(inp, x.reshape(u.fields[inp].shape))
         u.fields[inp][...] = -1.0
-        assert np.array_equal(u._fmu.getReal(vrs), x)
+        assert np.array_equal(u.slave.getReal(vrs), x)
         y = rng.standard_normal(len(vrs))
-        u._fmu.setReal(vrs, list(y))
+        u.slave.setReal(vrs, list(y))
         assert np.array_equal(u.get(inp).reshape(-1), y)      # an input reads back
         u.initialize()
         u.do_step(0.0, 1e-5)
         outs = [u.vars[nm].valueReference for nm in u.vars if re.fullmatch(rf"{out}\[[\d,]+\]", nm)]
-        assert np.array_equal(u.get(out).reshape(-1), u._fmu.getReal(outs))
+        assert np.array_equal(u.get(out).reshape(-1), u.slave.getReal(outs))
         assert np.abs(u.get(out)).max() > 0                   # a live output, not zeros
     finally:
         u.close()
@@ -257,9 +257,9 @@ def test_memory_channel_rejects_a_wrong_size_or_no_address(ours, bad, when):
                   else [0, 0, 24 * u.n])
         message = (f"memory.f.size: expected {24 * u.n} bytes ({3 * u.n} float64 values), got "
                    f"{24 * u.n + 8}" if bad == "size" else "memory.f.size: the buffer address is 0")
-        u._fmu.setInteger(vrs, values)
+        u.slave.setInteger(vrs, values)
         assert any(message in m for m in u.messages if m.startswith("[ERROR]")), u.messages
-        assert u._fmu.getReal([u.vars["f[1,1]"].valueReference]) == [1.0]
+        assert u.slave.getReal([u.vars["f[1,1]"].valueReference]) == [1.0]
         with pytest.raises(UnitError, match=re.escape(message)):
             u.initialize() if when == "initialization" else u.do_step(0.0, 1e-6)
     finally:
@@ -306,7 +306,7 @@ def test_master_gives_the_same_result_by_every_channel(ours):
 def test_contract_check_memo_never_hides_a_changed_fmu(ours, tmp_path):
     """run.check_units remembers a pass by the FMU's digest: the same file is not re-checked, an
     edited one is, and its violation is still reported."""
-    from orchestrator.run import ContractError, check_units
+    from orchestrator.units import ContractError, check_units
     cache = tmp_path / "cache"
     check_units({"fluid": ours["fluid"]}, cache=cache)
     assert len(list((cache / "checked").iterdir())) == 1
@@ -326,4 +326,4 @@ def test_case_channels_option(tmp_path):
                         ("packed = true", "memory")):
         path = tmp_path / "c.toml"
         path.write_text(base.replace("[coupling]", "[coupling]\n" + extra, 1))
-        assert load_case(path).channels == want
+        assert load_case(path).coupling.channels == want

@@ -119,7 +119,7 @@ def test_predictor_memory_survives_a_checkpoint(write_case, fmu_cache, tmp_path)
     steps continues bit-identically to the uninterrupted one."""
     from orchestrator.fmu import Unit
     from orchestrator.master import Master
-    from orchestrator.run import build_case, fmi_parameters
+    from orchestrator.units import build_case, fmi_parameters
 
     case = load_case(write_case(taylor_case(M, 2e-7, P0=P0, theta=THETA, predictor="linear")),
                      output_dir=tmp_path / "o")
@@ -135,7 +135,7 @@ def test_predictor_memory_survives_a_checkpoint(write_case, fmu_cache, tmp_path)
     def history(m, n):
         out = []
         for _ in range(n):
-            m.step(case.dt)
+            m.step(case.coupling.dt)
             out.append(np.concatenate([m.p_f, m.v_s.ravel(), [m.work_interface]]))
         return np.array(out)
 

@@ -159,11 +159,12 @@ def short_run(tmp_path_factory, fmu_cache):
     """The set-up of tests/test_outputs.py (same mesh, so the same FMUs in one session)."""
     out = tmp_path_factory.mktemp("report")
     case = load_case("paper_5_2_transverse", output_dir=out)
-    case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
-                           "element_size": 0.05}
     # steps of 10 µs (rho c dt / m = 0.2, far inside the explicit limit) so that the shell, whose
     # stable step on this coarse mesh is 8.5 µs, sub-steps
-    case.dt, case.end, case.every, case.snapshots, case.plots = 1e-5, 60e-6, 1, (), False
+    case = case.replace({"structure.mesh": {"generator": "capped_cylinder", "length": 1.2,
+                                            "radius": 0.1, "element_size": 0.05},
+                         "coupling.dt": 1e-5, "time.end": 60e-6, "output.every": 1,
+                         "output.snapshots": [], "output.plots": False})
     return out, run_case(case, cache=fmu_cache, progress=False)
 
 

@@ -57,17 +57,18 @@ def cylinder(name, variant, cache, tmp, h, end, dt=None):
     import numpy as np
 
     case = load_case(name, output_dir=Path(tmp) / f"{name}_{variant}_{dt}")
-    if dt is not None:
-        case.dt = dt
+    dt = case.coupling.dt if dt is None else dt
+    ch = {"coupling.dt": dt, "time.end": end, "output.plots": False, "output.fields": True,
+          "output.every": max(1, int(round(5e-6 / dt)))}         # every 5 us
     if h != case.structure.mesh["element_size"]:     # as tests/regression/cylinder.py
-        case.structure.mesh = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
-                               "element_size": h}
-    case.end, case.plots, case.fields = end, False, True
-    case.every = max(1, int(round(5e-6 / case.dt)))          # every 5 us
+        ch["structure.mesh"] = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
+                                "element_size": h}
     if variant == "implicit":
-        case.scheme, case.implicit = "implicit", {"accelerator": "iqn-ils", "reuse": 3}
+        ch.update({"coupling.scheme": "implicit",
+                   "coupling.implicit": {"accelerator": "iqn-ils", "reuse": 3}})
     else:
-        case.predictor = variant
+        ch["coupling.predictor"] = variant
+    case = case.replace(ch)
     summary = run_case(case, cache=cache, progress=False)
     assert summary["status"] == "completed", summary["message"]
     e = np.asarray(case.fluid.parameters["direction"], dtype=float)

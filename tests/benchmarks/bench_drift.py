@@ -67,28 +67,28 @@ CASES = {"transverse": "paper_5_2_transverse", "longitudinal": "paper_5_1_longit
 
 def variant_case(case_key, variant, end, out, h=None):
     case = load_case(CASES[case_key], output_dir=out)
-    case.end, case.plots, case.snapshots = end, False, ()
-    case.every = 50            # fields every 50 µs: enough for X* (below) at 1, 2, 3, 4 ms
+    ch = {"time.end": end, "output.plots": False, "output.snapshots": [],
+          "output.every": 50}       # fields every 50 µs: enough for X* (below) at 1, 2, 3, 4 ms
     if h is not None:      # a coarser (or finer) mesh of the same body
-        case.structure.mesh = {**case.structure.mesh, "element_size": h}
-        case.structure.mesh.pop("n_circ", None)
+        mesh = {**case.structure.mesh, "element_size": h}
+        mesh.pop("n_circ", None)
+        ch["structure.mesh"] = mesh
     if variant == "dt05":
-        case.dt = 0.5e-6
-        case.every = 100
+        ch.update({"coupling.dt": 0.5e-6, "output.every": 100})
     elif variant == "implicit":
-        case.scheme = "implicit"
-        case.implicit = {"accelerator": "iqn-ils", "tol_motion": 1e-8, "tol_pressure": 1e-8}
+        ch.update({"coupling.scheme": "implicit", "coupling.implicit": {
+            "accelerator": "iqn-ils", "tol_motion": 1e-8, "tol_pressure": 1e-8}})
     elif variant == "daa1":
-        case.fluid.parameters["order"] = "daa1"
+        ch["fluid.parameters.order"] = "daa1"
     elif variant == "rigid":
         p = case.structure.parameters
-        case.structure.unit = "rigid_body"
-        case.structure.parameters = {"surface_density": p["density"] * p["thickness"]}
+        ch.update({"structure.unit": "rigid_body",
+                   "structure.parameters": {"surface_density": p["density"] * p["thickness"]}})
     elif variant == "consistent":
-        case.loads = "consistent"
+        ch["coupling.loads"] = "consistent"
     elif variant != "base":
         raise SystemExit(f"unknown variant {variant!r}")
-    return case
+    return case.replace(ch)
 
 
 def long_wave_displacement(case, summary, h5):
@@ -114,7 +114,7 @@ def fluid_weighted_displacement(case, h5, e, M, ma):
     fluid force changes, so X* stops once the wave has passed, while x_cm alone still oscillates
     with the elastic modes that the added mass couples to the translation."""
     from fmus.daa_fluid.bem import cached_added_mass_operator
-    from orchestrator.run import make_mesh
+    from orchestrator.units import make_mesh
 
     mesh = make_mesh(case.structure.mesh, "bench")
     cache = os.path.join(os.environ.get("UNDEX_CACHE", tempfile.gettempdir()), "bem")

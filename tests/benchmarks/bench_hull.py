@@ -164,7 +164,8 @@ def fmu(k: float, steps: int, operator: str) -> None:
     from orchestrator import fmu as fmu_module
     from orchestrator.case import load_case
     from orchestrator.monitor import DivergenceMonitor
-    from orchestrator.run import check_units, run_case
+    from orchestrator.run import run_case
+    from orchestrator.units import check_units
 
     print(f"\nK = {k:g} (FMUs, operator {operator})")
     cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
@@ -202,10 +203,9 @@ def fmu(k: float, steps: int, operator: str) -> None:
     DivergenceMonitor.check = timed
     try:
         (tmp / "case.toml").write_text(text)
-        case = load_case(tmp / "case.toml")
-        case.output_dir = tmp / "out"
+        case = load_case(tmp / "case.toml", output_dir=tmp / "out")
         if operator == "fast":
-            from orchestrator.run import check_parameters
+            from orchestrator.units import check_parameters
             from orchestrator.case import CaseError
             try:
                 check_parameters(paths["fluid"], "fluid", case.fluid.parameters, "hull_demo [fluid]")

@@ -35,8 +35,7 @@ def sequential(members, out, cache, paths):
     setups = []
     t = time.perf_counter()
     for m in members:
-        m.case.output_dir = out / m.name
-        s = run_case(m.case, cache=cache, progress=False, paths=paths, plots=False)
+        s = run_case(m.case.replace({"output.dir": str(out / m.name)}), cache=cache, progress=False, paths=paths, plots=False)
         setups.append(s["timers"]["setup"])
     return time.perf_counter() - t, setups
 
@@ -51,7 +50,7 @@ def main():
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     os.environ.setdefault("UNDEX_CACHE", str(tmp / "undex_cache"))
     from orchestrator.fmu import default_cache
-    from orchestrator.run import build_case
+    from orchestrator.units import build_case
     from orchestrator.sweep import load_sweep, run_sweep
 
     P0 = np.linspace(0.9, 1.1, args.members) * 1.57e6

@@ -103,12 +103,12 @@ def test_hull_bad_input():
 def test_shipped_hull_case_parses_and_its_meshes_generate_at_reduced_size():
     from fmus.geometry.checks import check_closed, check_outward
     from orchestrator.case import load_case, shipped_cases
-    from orchestrator.run import make_mesh
+    from orchestrator.units import make_mesh
 
     case = load_case(shipped_cases()["hull_demo"])
     assert case.structure.unit == "sph_shell" and case.fluid.unit == "daa_fluid"
     assert case.structure.mesh["generator"] == case.fluid.mesh["generator"] == "hull"
-    assert case.n_steps == 500 and case.every == 10
+    assert case.n_steps == 500 and case.output.every == 10
     k = 4.0          # element sizes x4: ~16 times fewer nodes (full size: 201,136 and 49,434)
     meshes = {}
     for spec in (case.structure, case.fluid):
