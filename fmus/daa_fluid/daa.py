@@ -65,31 +65,11 @@ from ..geometry.checks import check_closed_oriented
 from .bem import added_mass_operator, cached_added_mass_operator
 from .curvature import mean_curvature
 from .incident import IncidentWave
+from .orders import ALIASES, ORDERS, _hkey, order_class
 
 __all__ = ["DAAFluid", "ORDERS"]
 
-ORDERS = ("pwa", "vma", "daa1", "daa2", "daa2c")
-_BETA = 1.0
 _REFRESH = 50          # incremental single-precision projections between exact double ones
-_THIN = 0.3            # largest fraction of panels off the common curvature for the thin B-flow form
-
-
-class _Oscillator:
-    """Exact step of y'' + 2 s y' + w^2 y = f0 + (f1 - f0) tau/h over [0, h], per mode (underdamped)."""
-
-    def __init__(self, sigma, omega, h):
-        wd = omega * np.sqrt(1.0 - (sigma / omega) ** 2)
-        e = np.exp(-sigma * h)
-        self.cos, self.sin = e * np.cos(wd * h), e * np.sin(wd * h) / wd
-        self.sigma, self.w2, self.h = sigma, omega**2, h
-
-    def step(self, y, yd, f0, f1):
-        g = (f1 - f0) / (self.h * self.w2)                # particular solution a + g tau
-        a = (f0 - 2.0 * self.sigma * g) / self.w2
-        e0, ed0 = y - a, yd - g
-        e1 = self.cos * e0 + self.sin * (ed0 + self.sigma * e0)
-        ed1 = self.cos * ed0 - self.sin * (self.w2 * e0 + self.sigma * ed0)
-        return e1 + a + g * self.h, ed1 + g
 
 
 class DAAFluid:
@@ -121,9 +101,10 @@ class DAAFluid:
         self._bem = None
         self.rho = _pos("rho", rho)
         self.c = _pos("c", c)
-        if order not in ORDERS:
+        if order not in ORDERS and order not in ALIASES:
             raise ValueError(f"order: expected one of {ORDERS}, got {order!r}")
-        self.order = order
+        self.order = ALIASES.get(order, order)
+        self._order = order_class(self.order)(self)
         if not isinstance(wave, IncidentWave):
             raise ValueError("wave: expected an IncidentWave")
         if not (math.isclose(wave.rho, self.rho, rel_tol=1e-12) and math.isclose(wave.c, self.c, rel_tol=1e-12)):
@@ -169,9 +150,9 @@ class DAAFluid:
             if operator.lam.shape != (m,):
                 raise ValueError(f"operator: expected a BEMResult for {m} panels, got {operator.lam.shape[0]}")
             self._bem = operator
-        elif self.order != "pwa" and self.operator_cache is not None:
+        elif self._order.needs_operator and self.operator_cache is not None:
             self._bem = cached_added_mass_operator(mesh, self.operator_cache)
-        elif self.order != "pwa":
+        elif self._order.needs_operator:
             self._bem = added_mass_operator(mesh)
         if self._bem is not None:
             self._Phi = self._bem.Phi
@@ -187,8 +168,8 @@ class DAAFluid:
             d = np.zeros(m)
         self.depth = d
         self._cache = {}
-        self._Q = None
         self._sampler = None
+        self._order.setup()
         self._assembled = True
         return self
 
@@ -216,13 +197,9 @@ class DAAFluid:
         p_inc, ui, xi_i = self._incident(float(t0))
         st = {"t": float(t0), "work": 0.0, "proj": {},
               "us_end": -ui, "xi_end": -xi_i}                   # scattered input at the last step end
-        if self.order in ("daa1", "daa2", "daa2c"):
-            st["y"] = np.zeros(m)                               # modal psi (daa1/daa2) or chi (daa2c)
-            st["yd"] = np.zeros(m)                              # its rate; daa2c: B-flow pending by st["pending"]
-            st["pending"] = 0.0
-            st["chi"] = np.zeros(m)                             # physical psi or chi
+        self._order.init_state(st, m)
         self._state = st
-        p_sca = self._scattered(st["us_end"], st["xi_end"], dudt=np.zeros(m))
+        p_sca = self._order.scattered(st["us_end"], st["xi_end"], np.zeros(m))
         self._set_outputs(p_inc, p_sca)
         return self
 
@@ -256,8 +233,8 @@ class DAAFluid:
             raise ValueError(f"t: the fluid is at t = {st['t']!r} s, got {t!r}")
         k = self.substeps
         h = _hkey(dt / k)                                       # sub-step, rounded to 12 digits
-        order = self.order
-        if order in ("daa1", "daa2", "daa2c"):
+        order = self._order
+        if order.integrates:
             um = np.empty((k, m))                               # u_s, xi_s at the sub-step midpoints
             xim = np.empty((k, m))
             for j in range(k):                                  # k analytic incident samples, O(m) each
@@ -265,13 +242,13 @@ class DAAFluid:
                 _, ui, xi_i = self._incident(t + s)
                 um[j] = vn - ui
                 xim[j] = un + s * vn - xi_i
-            getattr(self, "_advance_" + order)(um, xim, h)
+            order.advance(um, xim, h)
         pinc_end, ui, xi_i = self._incident(t + dt)             # exact end sample for the output
         us_end = vn - ui
         xi_end = un + dt * vn - xi_i
-        dudt = (us_end - st["us_end"]) / dt if order == "vma" else None   # backward difference
+        dudt = (us_end - st["us_end"]) / dt if order.needs_rate else None   # backward difference
         p_prev = self.p
-        p_sca = self._scattered(us_end, xi_end, dudt=dudt)
+        p_sca = order.scattered(us_end, xi_end, dudt)
         st["us_end"], st["xi_end"] = us_end, xi_end
         st["t"] = t + dt
         self._set_outputs(pinc_end, p_sca)
@@ -286,40 +263,45 @@ class DAAFluid:
             self._sampler = self.wave.normal_sampler(self.centroids, self.normals)
         return self._sampler(tau)
 
-    def _modal(self, W):
+    def _modal(self, W, basis=None):
         """Modal coordinates Phi^T A w of the rows w of W (j, m) -> (j, m), double precision: one dense
-        mat-vec per row (OpenBLAS runs a skinny j x N product slower than j mat-vecs)."""
-        PhiT = self._Phi.T
+        mat-vec per row (OpenBLAS runs a skinny j x N product slower than j mat-vecs). ``basis``: an
+        (N, N) matrix B and its float32 copy to use instead of Phi (coordinates B^T A w)."""
+        PhiT = (self._Phi if basis is None else basis[0]).T
         return np.stack([PhiT @ w for w in self.areas * W])
 
-    def _project(self, stream, W):
+    def _project(self, stream, W, basis=None):
         """Modal coordinates of the successive inputs W (j, m) of one ``stream`` (rows in time order),
         updated incrementally: G_n = G_{n-1} + Phi^T A (w_n - w_{n-1}) with the difference projected in
         single precision (a float32 copy of Phi^T: half the memory traffic of a double mat-vec), and an
         exact double projection every ``_REFRESH`` rows. The error is ~1e-7 of the input's changes, not
         of the input (a body in steady motion is projected exactly), and cannot drift beyond
-        _REFRESH of them. The record (last row, its projection, count) is part of the state."""
+        _REFRESH of them. The record (last row, its projection, count) is part of the state. ``basis``
+        as for ``_modal``."""
+        B32 = self._Phi32 if basis is None else basis[1]
         rec = self._state["proj"].get(stream)
         out = np.empty(W.shape)
         for j, w in enumerate(W):
             if rec is None or rec[2] >= _REFRESH:
-                g, count = self._modal(w[None])[0], 0
+                g, count = self._modal(w[None], basis)[0], 0
             else:
                 dw = (self.areas * (w - rec[0])).astype(np.float32)
-                g, count = rec[1] + self._Phi32.T @ dw, rec[2] + 1
+                g, count = rec[1] + B32.T @ dw, rec[2] + 1
             rec = (w.copy(), g, count)
             out[j] = g
         self._state["proj"][stream] = rec
         return out
 
-    def _physical(self, stream, y):
+    def _physical(self, stream, y, basis=None):
         """Physical field Phi y of the modal state y (m,), updated like ``_project``: the previous value
-        plus Phi (y - y_prev) in single precision, exactly in double every ``_REFRESH`` calls."""
+        plus Phi (y - y_prev) in single precision, exactly in double every ``_REFRESH`` calls. ``basis``
+        as for ``_modal`` (field B y)."""
+        B, B32 = (self._Phi, self._Phi32) if basis is None else basis
         rec = self._state["proj"].get(stream)
         if rec is None or rec[2] >= _REFRESH:
-            x, count = self._Phi @ y, 0
+            x, count = B @ y, 0
         else:
-            x, count = rec[1] + self._Phi32 @ (y - rec[0]).astype(np.float32), rec[2] + 1
+            x, count = rec[1] + B32 @ (y - rec[0]).astype(np.float32), rec[2] + 1
         self._state["proj"][stream] = (y.copy(), x, count)
         return x
 
@@ -333,127 +315,6 @@ class DAAFluid:
                 self._cache.clear()
             self._cache[ck] = make()
         return self._cache[ck]
-
-    def _advance_daa1(self, um, xim, h):
-        """lam psi' + c psi = -rho c^2 u^ with u^ constant per sub-step: psi <- E psi - (1 - E) rho c u^."""
-        st = self._state
-        lam, c = self._lam, self.c
-        E = self._coeff("daa1", h, lambda: np.exp(-c * h / lam))
-        uh = self._project("u", um)
-        y = st["y"]
-        for j in range(um.shape[0]):
-            y = E * y - (1.0 - E) * (self.rho * c) * uh[j]
-        st["y"] = y
-        st["chi"] = self._physical("chi", y)
-
-    def _osc(self, h, beta):
-        lam, c = self._lam, self.c
-        return self._coeff(("osc", beta), h, lambda: _Oscillator(0.5 * c * beta / lam, c * math.sqrt(beta) / lam, h))
-
-    def _advance_daa2(self, um, xim, h):
-        """psi'' + c L^-1 psi' + c^2 L^-2 psi = -rho c^3 L^-2 u_s, modal oscillators, exact for u_s
-        constant per sub-step."""
-        st = self._state
-        lam, c = self._lam, self.c
-        osc = self._osc(h, 1.0)
-        f = -self.rho * c**3 / lam**2 * self._project("u", um)
-        y, yd = st["y"], st["yd"]
-        for j in range(um.shape[0]):
-            y, yd = osc.step(y, yd, f[j], f[j])
-        st["y"], st["yd"] = y, yd
-        st["chi"] = self._physical("chi", y)
-
-    def _apply_B(self, yd, rh, length):
-        """Exact B-flow over ``length`` on the modal chi': chi' <- r + exp(-c K length)(chi' - r), r^ = rh.
-
-        Steady stepping (length equals the current sub-step h) uses the cached modal operator
-        Q = Phi^T A exp(-c K h) Phi = I - D, built once per distinct h and applied as z - D z with the
-        small correction D = Phi^T A diag(d) Phi, d = 1 - exp(-c kappa h) (||D||_2 <= max d), in single
-        precision (relative error <= 6e-8 ||D|| in chi' per step; D z is itself O(c kappa h) smaller
-        than z). Since Phi^T A Phi = I, D = d0 I + Phi_S^T A_S diag(d - d0)_S Phi_S with d0 the most
-        common value of d and S the panels where d differs from it: when S is small (a body of
-        mostly one curvature, such as the capped cylinder's tube) D is applied through
-        the |S| x N rows Phi_S only (``_THIN`` of N at most), else as a dense N x N float32 matrix.
-        Otherwise (first step) the physical route (Phi, scale, project: two double mat-vecs). The choice
-        depends only on the state and the step, so a rollback repeats it exactly."""
-        if self._Q is not None and self._Q[0] == length:
-            z = yd - rh
-            return rh + z - self._apply_D(z)
-        E = np.exp(-self.c * self.curvature * length)
-        x = self._Phi @ (yd - rh)
-        return rh + self._modal((E * x)[None])[0]
-
-    def _apply_D(self, z):
-        _, kind, *ops = self._Q
-        if kind == "dense":
-            return ops[0] @ z.astype(np.float32)
-        d0, PhiS, w = ops
-        return d0 * z + PhiS.T @ (w * (PhiS @ z.astype(np.float32)))
-
-    def _ensure_Q(self, h):
-        if self._Q is None or self._Q[0] != h:
-            self._Q = None
-            d = -np.expm1(-self.c * self.curvature * h)          # 1 - exp(-c kappa h), no cancellation
-            vals, counts = np.unique(d, return_counts=True)
-            d0 = float(vals[np.argmax(counts)])
-            S = np.flatnonzero(np.abs(d - d0) > 1e-12 * d0)     # round-off-level differences are d0
-            if S.size <= _THIN * d.size:
-                PhiS = np.ascontiguousarray(self._Phi[S], dtype=np.float32)
-                w = (self.areas[S] * (d[S] - d0)).astype(np.float32)
-                self._Q = (h, "thin", d0, PhiS, w)
-            else:
-                B = self._Phi * (self.areas * d)[:, None]
-                self._Q = (h, "dense", (B.T @ self._Phi).astype(np.float32))
-
-    def _advance_daa2c(self, um, xim, h):
-        """Strang splitting B(h/2) A(h) B(h/2) of the vector field (chi, chi') ->
-        A: (chi', -c beta L^-1 chi' - beta c^2 L^-2 chi + f_A),
-           f_A = beta rho c^3 L^-1 K u_s - beta rho c^3 L^-2 u_s + beta rho c^4 L^-2 K xi_s
-               = Lam^-1 g1^ + Lam^-2 g2^,  g1 = beta rho c^3 K u_s,  g2 = beta rho c^3 (c K xi_s - u_s);
-           with u_s = u_m constant and xi_s' = u_m over the sub-step, g1^ is constant and g2^ linear with
-           slope c g1^ (both from the midpoint projections): modal oscillators, exact;
-        B: (0, -c K (chi' - rho c^2 K u_s))  (diagonal in physical space, r = rho c^2 K u_m = g1/(beta c)
-           of the sub-step it leads: chi' <- r + exp(-c kappa l)(chi' - r); chi unchanged).
-        A + B is the full chi-equation. The trailing B(h/2) of a sub-step is merged with the leading B(h/2)
-        of the next (state: A-advanced chi' plus ``pending`` = h/2), so each sub-step costs one B(h).
-        The steady ramp of a body in uniform motion (chi = rho c^2 K xi_s - rho c u_s, chi' = rho c^2 K u_s,
-        p_s = 0) is an exact trajectory of both parts, so the late-time state is exact for any h. In the
-        energy norm E = 1/2 |chi'|_A^2 + 1/2 beta c^2 |L^-1 chi|_A^2 the free A-flow is dissipative and the
-        free B-flow only shrinks the kinetic part (K >= 0): the homogeneous step is non-expansive for any h."""
-        st = self._state
-        lam, c, beta = self._lam, self.c, _BETA
-        osc = self._osc(h, beta)
-        k = um.shape[0]
-        b = beta * self.rho * c**3
-        kap = self.curvature
-        G1 = self._project("g1", b * kap * um)                   # g1^, g2^ at the midpoints
-        G2 = self._project("g2", b * (c * kap * xim - um))
-        il = 1.0 / lam
-        fm = il * G1 + il**2 * G2                                # f_A at the midpoints
-        df = (0.5 * h * c) * il**2 * G1                          # half-step change of f_A
-        R = G1 / (beta * c)
-        y, yd, pending = st["y"], st["yd"], st["pending"]
-        for j in range(k):
-            length = _hkey(pending + h / 2)
-            if length == h:
-                self._ensure_Q(h)
-            yd = self._apply_B(yd, R[j], length)
-            y, yd = osc.step(y, yd, fm[j] - df[j], fm[j] + df[j])
-            pending = h / 2
-        st["y"], st["yd"], st["pending"] = y, yd, pending
-        st["chi"] = self._physical("chi", y)
-
-    def _scattered(self, us, xis, dudt):
-        o = self.order
-        rc = self.rho * self.c
-        st = self._state
-        if o == "pwa":
-            return rc * us
-        if o == "vma":
-            return self.rho * (self._Phi @ (self._lam * self._project("dudt", dudt[None])[0]))
-        if o in ("daa1", "daa2"):
-            return rc * us + st["chi"]
-        return rc * (us - self.c * self.curvature * xis) + st["chi"]
 
     def _set_outputs(self, p_inc, p_sca):
         self.p_inc = np.asarray(p_inc, float).copy()
@@ -489,12 +350,6 @@ class DAAFluid:
         for name, val in outs.items():
             setattr(self, name, val)
         self.work = st["work"]
-
-
-def _hkey(h):
-    """A step rounded to 12 significant digits (round-off-level differences in the master's step are
-    not worth a new coefficient set or a new O(N^3) B-flow matrix)."""
-    return float(f"{h:.12g}")
 
 
 def _pos(name, v):

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fmus.daa_fluid import daa
+from fmus.daa_fluid import orders
 from fmus.daa_fluid.bem import added_mass_operator
 from fmus.daa_fluid.daa import DAAFluid
 from fmus.daa_fluid.incident import IncidentWave
@@ -98,7 +98,7 @@ def test_daa2c_discrete_map_is_non_expansive_on_capped_cylinder(cylinder, form, 
     Measured (steady route, 162 panels) 2-norm 1 - 1.3e-10 / 0.99987 / 0.9846 / 0.0189 and spectral
     radius 0.99935 / 0.9368 / 0.7056 / 0.0123 for dt = 0.1 us / 10 us / 50 us / 1 ms (first-step route at
     50 us: 0.9873, 0.7181); the 1e-9 margin covers round-off of the 324 x 324 map."""
-    monkeypatch.setattr(daa, "_THIN", 1.0 if form == "thin" else -1.0)
+    monkeypatch.setattr(orders, "_THIN", 1.0 if form == "thin" else -1.0)
     mesh, op = cylinder
     wave = IncidentWave.step([0, 1.0, 0], [0, -0.1, 0], P0, t0=1.0, c=C, rho=RHO)   # arrives at 1 s
     f = DAAFluid(mesh, rho=RHO, c=C, order="daa2c", wave=wave)
@@ -116,7 +116,7 @@ def test_daa2c_discrete_map_is_non_expansive_on_capped_cylinder(cylinder, form, 
             rho_spec = np.abs(np.linalg.eigvals(Mp)).max()
             assert norm <= 1 + 1e-9, (dt, pending, norm)
             assert rho_spec < 1.0, (dt, pending, rho_spec)
-    assert f._Q[1] == form
+    assert f._order._Q[1] == form
 
 
 @pytest.mark.parametrize("element_size", [0.05, 0.024])
@@ -131,14 +131,14 @@ def test_b_flow_forms_equal_the_exact_correction(element_size, monkeypatch):
     z = np.random.default_rng(0).normal(size=mesh.n_cells)
     d = -np.expm1(-C * f.curvature * 1e-6)
     exact = f._Phi.T @ (f.areas * d * (f._Phi @ z))
-    f._ensure_Q(1e-6)
-    assert f._Q[1] == "thin"                                     # the default for this body
-    thin = f._apply_D(z)
-    monkeypatch.setattr(daa, "_THIN", -1.0)
-    f._Q = None
-    f._ensure_Q(1e-6)
-    assert f._Q[1] == "dense"
-    dense = f._apply_D(z)
+    f._order._ensure_Q(1e-6)
+    assert f._order._Q[1] == "thin"                                     # the default for this body
+    thin = f._order._apply_D(z)
+    monkeypatch.setattr(orders, "_THIN", -1.0)
+    f._order._Q = None
+    f._order._ensure_Q(1e-6)
+    assert f._order._Q[1] == "dense"
+    dense = f._order._apply_D(z)
     for got in (thin, dense):
         assert np.abs(got - exact).max() < 1e-6 * np.abs(exact).max()
 
@@ -307,7 +307,7 @@ def test_daa2c_round_off_varying_steps_use_the_cached_operator():
         dts.add(t1 - t0)
         f.step(t0, t1 - t0, z, z)
         g.step(k * 1e-6, 1e-6, z, z)
-    assert len(dts) > 1 and f._Q is not None and f._Q[0] == 1e-6
+    assert len(dts) > 1 and f._order._Q is not None and f._order._Q[0] == 1e-6
     np.testing.assert_allclose(f.p, g.p, rtol=0, atol=1e-9 * P0)
 
 

@@ -1,0 +1,261 @@
+"""The DAA orders as small strategy classes (equations: docs/daa.md §2-4; conventions: daa.py).
+
+Each order turns the scattered normal input of a communication step into the scattered pressure:
+
+* ``init_state(st, m)`` adds the order's state arrays to the fluid's state dict ``st`` (all state
+  lives there, so ``DAAFluid.get_state``/``set_state`` cover it);
+* ``advance(um, xim, h)`` integrates the state over the step's sub-steps, given u_s (m/s) and xi_s
+  (m) at the sub-step midpoints (rows, time order) and the sub-step h (s); called only when
+  ``integrates``;
+* ``scattered(us, xis, dudt)`` the scattered pressure p_s (Pa) at the step end from the exact end
+  values of u_s, xi_s (and, when ``needs_rate``, du_s/dt as the backward difference).
+
+The orders share the fluid's modal machinery (``DAAFluid._project``, ``_physical``, ``_coeff``,
+``_modal``) and the exact modal integrators of this module (``_Oscillator``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["ORDERS", "ALIASES", "order_class"]
+
+_BETA = 1.0
+_THIN = 0.3            # largest fraction of panels off the common curvature for the thin B-flow form
+
+
+def _hkey(h):
+    """A step rounded to 12 significant digits (round-off-level differences in the master's step are
+    not worth a new coefficient set or a new O(N^3) B-flow matrix)."""
+    return float(f"{h:.12g}")
+
+
+class _Oscillator:
+    """Exact step of y'' + 2 s y' + w^2 y = f0 + (f1 - f0) tau/h over [0, h], per mode (underdamped)."""
+
+    def __init__(self, sigma, omega, h):
+        wd = omega * np.sqrt(1.0 - (sigma / omega) ** 2)
+        e = np.exp(-sigma * h)
+        self.cos, self.sin = e * np.cos(wd * h), e * np.sin(wd * h) / wd
+        self.sigma, self.w2, self.h = sigma, omega**2, h
+
+    def step(self, y, yd, f0, f1):
+        g = (f1 - f0) / (self.h * self.w2)                # particular solution a + g tau
+        a = (f0 - 2.0 * self.sigma * g) / self.w2
+        e0, ed0 = y - a, yd - g
+        e1 = self.cos * e0 + self.sin * (ed0 + self.sigma * e0)
+        ed1 = self.cos * ed0 - self.sin * (self.w2 * e0 + self.sigma * ed0)
+        return e1 + a + g * self.h, ed1 + g
+
+
+class Order:
+    """Base: one DAA order bound to its ``DAAFluid`` (``self.f``)."""
+    name = ""
+    needs_operator = True        # needs the BEM added-mass operator
+    integrates = True            # has a state advanced by ``advance``
+    needs_rate = False           # ``scattered`` takes du_s/dt
+    matvecs = 2                  # dense N x N mat-vecs per sub-step (docs/daa.md §4.5)
+
+    def __init__(self, fluid):
+        self.f = fluid
+
+    def setup(self):
+        """Called at the end of ``DAAFluid.assemble`` (operators known); per-order caches reset."""
+
+    def init_state(self, st, m):
+        pass
+
+    def advance(self, um, xim, h):
+        raise NotImplementedError
+
+    def scattered(self, us, xis, dudt):
+        raise NotImplementedError
+
+
+class PWA(Order):
+    """p_s = rho c u_s (docs/daa.md §2.1)."""
+    name = "pwa"
+    needs_operator = False
+    integrates = False
+    matvecs = 0
+
+    def scattered(self, us, xis, dudt):
+        return self.f.rho * self.f.c * us
+
+
+class VMA(Order):
+    """p_s = rho L_s du_s/dt, du_s/dt the backward difference over the step (docs/daa.md §2.2)."""
+    name = "vma"
+    integrates = False
+    needs_rate = True
+
+    def scattered(self, us, xis, dudt):
+        f = self.f
+        return f.rho * (f._Phi @ (f._lam * f._project("dudt", dudt[None])[0]))
+
+
+class _PsiOrder(Order):
+    """Orders of the velocity form p_s = rho c u_s + psi with a modal state psi (daa1, daa2)."""
+
+    def init_state(self, st, m):
+        st["y"] = np.zeros(m)                               # modal psi
+        st["yd"] = np.zeros(m)                              # its rate
+        st["pending"] = 0.0
+        st["chi"] = np.zeros(m)                             # physical psi
+
+    def scattered(self, us, xis, dudt):
+        f = self.f
+        return f.rho * f.c * us + f._state["chi"]
+
+
+class DAA1(_PsiOrder):
+    """L psi' + c psi = -rho c^2 u_s (docs/daa.md §2.3, §4.3)."""
+    name = "daa1"
+
+    def advance(self, um, xim, h):
+        """lam psi' + c psi = -rho c^2 u^ with u^ constant per sub-step: psi <- E psi - (1 - E) rho c u^."""
+        f = self.f
+        st = f._state
+        lam, c = f._lam, f.c
+        E = f._coeff("daa1", h, lambda: np.exp(-c * h / lam))
+        uh = f._project("u", um)
+        y = st["y"]
+        for j in range(um.shape[0]):
+            y = E * y - (1.0 - E) * (f.rho * c) * uh[j]
+        st["y"] = y
+        st["chi"] = f._physical("chi", y)
+
+
+def _osc(f, h, beta):
+    lam, c = f._lam, f.c
+    return f._coeff(("osc", beta), h, lambda: _Oscillator(0.5 * c * beta / lam, c * math.sqrt(beta) / lam, h))
+
+
+class DAA2(_PsiOrder):
+    """The seed paper's eq. 20 (docs/daa.md §2.4): psi'' + c L^-1 psi' + c^2 L^-2 psi = -rho c^3 L^-2 u_s."""
+    name = "daa2"
+
+    def advance(self, um, xim, h):
+        """Modal oscillators, exact for u_s constant per sub-step."""
+        f = self.f
+        st = f._state
+        lam, c = f._lam, f.c
+        osc = _osc(f, h, 1.0)
+        F = -f.rho * c**3 / lam**2 * f._project("u", um)
+        y, yd = st["y"], st["yd"]
+        for j in range(um.shape[0]):
+            y, yd = osc.step(y, yd, F[j], F[j])
+        st["y"], st["yd"] = y, yd
+        st["chi"] = f._physical("chi", y)
+
+
+class DAA2D(_PsiOrder):
+    """DAA2 with the curvature in the damping term, beta = 1 (docs/daa.md §2.5, §4.4); formerly
+    ``daa2c``: L p'' + c(beta + L K) p' + beta c^2 L^-1 p = rho c (L u'' + beta c u'). Velocity form
+    p_s = rho c (u_s - c K xi_s) + chi with
+    chi'' + c(beta L^-1 + K) chi' + beta c^2 L^-2 chi
+         = rho c^3 (beta L^-1 + K) K u_s - beta rho c^3 L^-2 u_s + beta rho c^4 L^-2 K xi_s,
+    integrated by the Strang splitting B(h/2) A(h) B(h/2) of ``advance``."""
+    name = "daa2c"
+    matvecs = 4
+
+    def setup(self):
+        self._Q = None
+
+    def scattered(self, us, xis, dudt):
+        f = self.f
+        return f.rho * f.c * (us - f.c * f.curvature * xis) + f._state["chi"]
+
+    def _apply_B(self, yd, rh, length):
+        """Exact B-flow over ``length`` on the modal chi': chi' <- r + exp(-c K length)(chi' - r), r^ = rh.
+
+        Steady stepping (length equals the current sub-step h) uses the cached modal operator
+        Q = Phi^T A exp(-c K h) Phi = I - D, built once per distinct h and applied as z - D z with the
+        small correction D = Phi^T A diag(d) Phi, d = 1 - exp(-c kappa h) (||D||_2 <= max d), in single
+        precision (relative error <= 6e-8 ||D|| in chi' per step; D z is itself O(c kappa h) smaller
+        than z). Since Phi^T A Phi = I, D = d0 I + Phi_S^T A_S diag(d - d0)_S Phi_S with d0 the most
+        common value of d and S the panels where d differs from it: when S is small (a body of
+        mostly one curvature, such as the capped cylinder's tube) D is applied through
+        the |S| x N rows Phi_S only (``_THIN`` of N at most), else as a dense N x N float32 matrix.
+        Otherwise (first step) the physical route (Phi, scale, project: two double mat-vecs). The choice
+        depends only on the state and the step, so a rollback repeats it exactly."""
+        f = self.f
+        if self._Q is not None and self._Q[0] == length:
+            z = yd - rh
+            return rh + z - self._apply_D(z)
+        E = np.exp(-f.c * f.curvature * length)
+        x = f._Phi @ (yd - rh)
+        return rh + f._modal((E * x)[None])[0]
+
+    def _apply_D(self, z):
+        _, kind, *ops = self._Q
+        if kind == "dense":
+            return ops[0] @ z.astype(np.float32)
+        d0, PhiS, w = ops
+        return d0 * z + PhiS.T @ (w * (PhiS @ z.astype(np.float32)))
+
+    def _ensure_Q(self, h):
+        f = self.f
+        if self._Q is None or self._Q[0] != h:
+            self._Q = None
+            d = -np.expm1(-f.c * f.curvature * h)              # 1 - exp(-c kappa h), no cancellation
+            vals, counts = np.unique(d, return_counts=True)
+            d0 = float(vals[np.argmax(counts)])
+            S = np.flatnonzero(np.abs(d - d0) > 1e-12 * d0)     # round-off-level differences are d0
+            if S.size <= _THIN * d.size:
+                PhiS = np.ascontiguousarray(f._Phi[S], dtype=np.float32)
+                w = (f.areas[S] * (d[S] - d0)).astype(np.float32)
+                self._Q = (h, "thin", d0, PhiS, w)
+            else:
+                B = f._Phi * (f.areas * d)[:, None]
+                self._Q = (h, "dense", (B.T @ f._Phi).astype(np.float32))
+
+    def advance(self, um, xim, h):
+        """Strang splitting B(h/2) A(h) B(h/2) of the vector field (chi, chi') ->
+        A: (chi', -c beta L^-1 chi' - beta c^2 L^-2 chi + f_A),
+           f_A = beta rho c^3 L^-1 K u_s - beta rho c^3 L^-2 u_s + beta rho c^4 L^-2 K xi_s
+               = Lam^-1 g1^ + Lam^-2 g2^,  g1 = beta rho c^3 K u_s,  g2 = beta rho c^3 (c K xi_s - u_s);
+           with u_s = u_m constant and xi_s' = u_m over the sub-step, g1^ is constant and g2^ linear with
+           slope c g1^ (both from the midpoint projections): modal oscillators, exact;
+        B: (0, -c K (chi' - rho c^2 K u_s))  (diagonal in physical space, r = rho c^2 K u_m = g1/(beta c)
+           of the sub-step it leads: chi' <- r + exp(-c kappa l)(chi' - r); chi unchanged).
+        A + B is the full chi-equation. The trailing B(h/2) of a sub-step is merged with the leading B(h/2)
+        of the next (state: A-advanced chi' plus ``pending`` = h/2), so each sub-step costs one B(h).
+        The steady ramp of a body in uniform motion (chi = rho c^2 K xi_s - rho c u_s, chi' = rho c^2 K u_s,
+        p_s = 0) is an exact trajectory of both parts, so the late-time state is exact for any h. In the
+        energy norm E = 1/2 |chi'|_A^2 + 1/2 beta c^2 |L^-1 chi|_A^2 the free A-flow is dissipative and the
+        free B-flow only shrinks the kinetic part (K >= 0): the homogeneous step is non-expansive for any h."""
+        f = self.f
+        st = f._state
+        lam, c, beta = f._lam, f.c, _BETA
+        osc = _osc(f, h, beta)
+        k = um.shape[0]
+        b = beta * f.rho * c**3
+        kap = f.curvature
+        G1 = f._project("g1", b * kap * um)                     # g1^, g2^ at the midpoints
+        G2 = f._project("g2", b * (c * kap * xim - um))
+        il = 1.0 / lam
+        fm = il * G1 + il**2 * G2                                # f_A at the midpoints
+        df = (0.5 * h * c) * il**2 * G1                          # half-step change of f_A
+        R = G1 / (beta * c)
+        y, yd, pending = st["y"], st["yd"], st["pending"]
+        for j in range(k):
+            length = _hkey(pending + h / 2)
+            if length == h:
+                self._ensure_Q(h)
+            yd = self._apply_B(yd, R[j], length)
+            y, yd = osc.step(y, yd, fm[j] - df[j], fm[j] + df[j])
+            pending = h / 2
+        st["y"], st["yd"], st["pending"] = y, yd, pending
+        st["chi"] = f._physical("chi", y)
+
+
+_CLASSES = {cls.name: cls for cls in (PWA, VMA, DAA1, DAA2, DAA2D)}
+ORDERS = tuple(_CLASSES)
+ALIASES = {}                     # deprecated names still accepted -> current name
+
+
+def order_class(name):
+    """The strategy class of an order name (aliases resolved by the caller)."""
+    return _CLASSES[name]
