@@ -11,25 +11,20 @@ S Phi = A Phi Lam, so a physical vector w has modal coordinates w^ = Phi^T A w a
 K = diag(kappa_i), the panel mean curvature (curvature.py).
 
 Orders (matrix forms of docs/daa.md §2, with the velocity/"integrated" forms of docs/daa.md §4.1
-that are actually integrated; none needs the structure's acceleration):
+that are actually integrated; none needs the structure's acceleration), one strategy class each in
+orders.py:
 
 * "pwa"  plane-wave approximation          p_s = rho c u_s.
-* "vma"  virtual mass                      A p_s = M_f du_s/dt  ->  p_s = rho L_s du_s/dt, with du_s/dt
-         taken as the backward difference over the communication step (lagged acceleration: stable in a
-         staggered coupling only when the added mass is below the structural mass).
-* "daa1" L dp_s/dt + c p_s = rho c L du_s/dt (Geers 1971). Velocity form p_s = rho c u_s + psi,
-         L psi' + c psi = -rho c^2 u_s; modal: lam_k psi^_k' + c psi^_k = -rho c^2 u^_k.
-* "daa2" the seed paper's eq. 20 read dimensionally consistently (docs/daa.md §2.4):
-         L p_s'' + c p_s' + c^2 L^-1 p_s = rho c (L u_s'' + c u_s'). Velocity form p_s = rho c u_s + psi,
-         psi'' + c L^-1 psi' + c^2 L^-2 psi = -rho c^3 L^-2 u_s  (modal damped oscillators, zeta = 1/2).
-         No curvature term (its modal early-time series lacks the -1/sigma term).
-* "daa2c" curvature-corrected DAA2 with beta = 1 (passive for every sphere mode; beta = 1/2 is not):
-         L p_s'' + c(beta + L K) p_s' + beta c^2 L^-1 p_s = rho c (L u_s'' + beta c u_s').
-         Velocity form p_s = rho c (u_s - c K xi_s) + chi with
-         chi'' + c(beta L^-1 + K) chi' + beta c^2 L^-2 chi
-              = rho c^3 (beta L^-1 + K) K u_s - beta rho c^3 L^-2 u_s + beta rho c^4 L^-2 K xi_s.
-         With A-symmetric positive damping beta L^-1 + K (K >= 0) and stiffness beta c^2 L^-2 the free
-         chi-system is dissipative even where K and L do not commute.
+* "vma"  virtual mass                      p_s = rho L_s du_s/dt (backward difference over the step:
+         lagged acceleration, stable in a staggered coupling only below the structural mass).
+* "daa1" L dp_s/dt + c p_s = rho c L du_s/dt (Geers 1971).
+* "daa2" the seed paper's eq. 20: L p_s'' + c p_s' + c^2 L^-1 p_s = rho c (L u_s'' + c u_s').
+* "cdaa2" curvature-corrected DAA2, exact for the sphere's n = 0 and n = 1:
+         L p_s'' + c p_s' + c^2 N p_s = rho c (L u_s'' + c (I - L K) u_s'),  N = L^-1 - K, as an added
+         mass rho L in series with a dashpot rho c parallel to a spring rho c^2 N+ (N projected onto
+         its non-negative part: passive on every body).
+* "daa2d" (formerly "daa2c", still accepted with a DeprecationWarning) the curvature in the damping:
+         L p_s'' + c(1 + L K) p_s' + c^2 L^-1 p_s = rho c (L u_s'' + c u_s'); exact only for n = 0.
 
 Time integration over a communication step [t, t + dt] (``substeps`` equal sub-steps h): the structure
 motion is held, v_n(t) and u_n(t) + (tau - t) v_n(t). Over each sub-step the scattered input is modelled
@@ -37,27 +32,29 @@ consistently with xi_s' = u_s: u_s constant at its sub-step-midpoint value u_m (
 sampled exactly there) and xi_s(tau) = xi_m + (tau - tau_m) u_m, so that for the structural part this is
 exactly the held motion and for the incident part the midpoint rule (second order). (Interpolating the
 structural part from the previous step instead would also save work, but a one-mode coupled analysis
-showed it destabilises daa2c for kappa lam ~ 1 when rho c dt/m > 1, so it is not done.) Modal equations
-are integrated exactly for this input (exponential integrator, no step limit). For daa2c the
+showed it destabilises daa2d for kappa lam ~ 1 when rho c dt/m > 1, so it is not done.) Modal equations
+are integrated exactly for this input (exponential integrator, no step limit); cdaa2's coupled
+modes by the exact 2N x 2N exponential of its deviation system (orders.CDAA2). For daa2d the
 non-commuting curvature damping c K (chi' - rho c^2 K u_s) (diagonal in physical space) is split off
 symmetrically (Strang: half step of it with chi held, exactly; the modal part exactly; half step again).
 Both parts are non-expansive in the chi-energy norm when K >= 0 (convex body), so the scheme is stable
 for any step; panels with kappa < 0 make B locally expansive (exp(c |kappa| h / 2)) and are not covered.
 The output at t + dt uses the exact end values of u_s and xi_s (incident field sampled at t + dt).
 
-Cost per sub-step in dense N x N mat-vecs: daa1/daa2 two (the midpoint projection, the output), daa2c
-four (two midpoint projections, the cached B-flow matrix Q, the output), vma two, pwa none, whether or
-not the structure input changed. Precision: the projections and the output are updated incrementally
+Cost per sub-step in dense N x N mat-vecs: daa1/daa2 two (the midpoint projection, the output), daa2d
+four (two midpoint projections, the cached B-flow matrix Q, the output), cdaa2 eight (two projections,
+the 2N x 2N flow, two output fields), vma two, pwa none, whether or not the structure input changed. Precision: the projections and the output are updated incrementally
 with single-precision mat-vecs of the changes (exact double ones every 50 steps) and Q is applied as
 I - D with the small D in single precision, so each costs half a double mat-vec (memory traffic); the
 error is ~1e-7 of the per-step changes (docs/daa.md §4.5). On a
 body where most panels share one curvature D is applied as d0 I plus the rows of the other panels
-(``_apply_B``), which is cheaper still.
+(``DAA2D._apply_B``), which is cheaper still.
 """
 from __future__ import annotations
 
 import copy
 import math
+import warnings
 
 import numpy as np
 
@@ -67,7 +64,7 @@ from .curvature import mean_curvature
 from .incident import IncidentWave
 from .orders import ALIASES, ORDERS, _hkey, order_class
 
-__all__ = ["DAAFluid", "ORDERS"]
+__all__ = ["DAAFluid", "ORDERS", "ALIASES"]
 
 _REFRESH = 50          # incremental single-precision projections between exact double ones
 
@@ -80,7 +77,8 @@ class DAAFluid:
     ``cavitating`` (m,) bool, ``work`` J (cumulative work of the fluid pressure on the structure,
     sum int -p A v.n dt, trapezoidal in p with the velocity v(t) given for each step).
     Geometry (after ``assemble``): ``centroids`` (m,3), ``normals`` (m,3), ``areas`` (m,), ``curvature``
-    (m,) 1/m, ``depth`` (m,) m. Cost per sub-step in dense N x N mat-vecs: daa1/daa2 two, daa2c four,
+    (m,) 1/m, ``depth`` (m,) m. ``order`` the order's name (an alias resolved), ``_order`` its strategy
+    (orders.py). Cost per sub-step in dense N x N mat-vecs: daa1/daa2 two, daa2d four, cdaa2 eight,
     vma two, pwa none (module docstring).
     """
 
@@ -103,6 +101,9 @@ class DAAFluid:
         self.c = _pos("c", c)
         if order not in ORDERS and order not in ALIASES:
             raise ValueError(f"order: expected one of {ORDERS}, got {order!r}")
+        if order in ALIASES:
+            warnings.warn(f"order {order!r} is deprecated: it is now called {ALIASES[order]!r} "
+                          "(docs/daa.md §2.5)", DeprecationWarning, stacklevel=2)
         self.order = ALIASES.get(order, order)
         self._order = order_class(self.order)(self)
         if not isinstance(wave, IncidentWave):

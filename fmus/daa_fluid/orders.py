@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg import expm
 
 __all__ = ["ORDERS", "ALIASES", "order_class"]
 
@@ -157,7 +158,7 @@ class DAA2D(_PsiOrder):
     chi'' + c(beta L^-1 + K) chi' + beta c^2 L^-2 chi
          = rho c^3 (beta L^-1 + K) K u_s - beta rho c^3 L^-2 u_s + beta rho c^4 L^-2 K xi_s,
     integrated by the Strang splitting B(h/2) A(h) B(h/2) of ``advance``."""
-    name = "daa2c"
+    name = "daa2d"
     matvecs = 4
 
     def setup(self):
@@ -251,9 +252,97 @@ class DAA2D(_PsiOrder):
         st["chi"] = f._physical("chi", y)
 
 
-_CLASSES = {cls.name: cls for cls in (PWA, VMA, DAA1, DAA2, DAA2D)}
+class CDAA2(Order):
+    """Curvature-corrected DAA2 exact on a sphere for n = 0 and n = 1 (docs/daa.md §2.6, §4.6):
+
+        L p_s'' + c p_s' + c^2 N p_s = rho c (L u_s'' + c (I - L K) u_s'),   N = L^-1 - K,
+
+    realised as an added mass rho L in series with a Kelvin-Voigt element (dashpot rho c, spring
+    rho c^2 N): with x the added-mass element's displacement,
+        p_s = rho L x'' = rho c (u_s - x') + rho c^2 N (xi_s - x).
+    Passivity needs the spring A N >= 0; on a non-spherical body N may be indefinite, so the spring
+    is replaced by its non-negative part N+ in the added-mass metric (``clipped`` reports what was
+    removed). State: x and x' in the coordinates of the generalised eigenvectors V of
+    (Phi^T A N Phi, Lam) (``setup``). Over a sub-step (u_s constant, xi_s linear with slope u_s) the
+    deviation (e, w) = (x - xi_s, x' - u_s) obeys the autonomous system e' = w,
+    w' = -c^2 mu+ e - c W^T Lam^-1 W w, advanced by its exact exponential (``_flow``): stable for any
+    step, since the energy 1/2 |w|^2 + 1/2 c^2 sum mu+ e^2 of the exact flow can only decrease."""
+    name = "cdaa2"
+    matvecs = 8                  # two projections, the 2N x 2N flow (4), the output (two)
+
+    def setup(self):
+        f = self.f
+        if f._bem is None:
+            return
+        lam, Phi, c = f._lam, f._Phi, f.c
+        AK = f.areas * f.curvature
+        Khat = (Phi * AK[:, None]).T @ Phi                     # Phi^T A K Phi (N, N) 1/m
+        r = 1.0 / np.sqrt(lam)
+        Nt = -(r[:, None] * Khat * r[None, :])                 # Lam^-1/2 (Lam^-1 - Khat) Lam^-1/2
+        Nt[np.diag_indices_from(Nt)] += 1.0 / lam**2
+        Nt = 0.5 * (Nt + Nt.T)
+        mu, W = np.linalg.eigh(Nt)                              # generalised eigenvalues [1/m^2]
+        floor = -1e-9 * float(np.abs(mu).max())                 # round-off of the eigensolver
+        neg = mu < floor
+        self.clipped = {"modes": int(neg.sum()), "mu_min": float(mu.min()), "mu_max": float(mu.max())}
+        self.mu = np.maximum(mu, 0.0)
+        self.omega = c * np.sqrt(self.mu)                        # C-flow frequencies [rad/s]
+        self.W = W
+        Psi = Phi * r[None, :] @ W                              # x_phys = Psi x_V
+        Psi2 = Phi * np.sqrt(lam)[None, :] @ W                  # x_V = Psi2^T A x_phys; N+ Psi = Psi2 mu+
+        self.basis_in = (Psi2, Psi2.astype(np.float32))
+        self.basis_v = (Psi, Psi.astype(np.float32))
+        self.basis_n = (Psi2, self.basis_in[1])
+        self._E = None
+
+    def init_state(self, st, m):
+        st["y"] = np.zeros(m)                                   # x in V coordinates (m)
+        st["yd"] = np.zeros(m)                                  # x' in V coordinates (m/s)
+        st["xend"] = np.zeros(m)                                # xi_s^V at the end of the last sub-step
+        st["pending"] = 0.0
+
+    def _flow(self, h):
+        """exp(h J) of the free deviation system in V coordinates, z = (e, w):
+        e' = w, w' = -c^2 mu+ e - c W^T Lam^-1 W w; (2N, 2N), once per distinct h (scipy.linalg.expm)."""
+        if self._E is None or self._E[0] != h:
+            self._E = None
+            m = self.mu.size
+            J = np.zeros((2 * m, 2 * m))
+            J[:m, m:] = np.eye(m)
+            J[m:, :m] = -np.diag(self.f.c**2 * self.mu)
+            Dm = (self.W.T / self.f._lam[None, :]) @ self.W
+            J[m:, m:] = -self.f.c * 0.5 * (Dm + Dm.T)
+            self._E = (h, expm(h * J))
+        return self._E[1]
+
+    def advance(self, um, xim, h):
+        f = self.f
+        st = f._state
+        U = f._project("cdaa2-u", um, self.basis_in)            # u_s^V, xi_s^V at the midpoints
+        X = f._project("cdaa2-xi", xim, self.basis_in)
+        E = self._flow(h)
+        m = U.shape[1]
+        y, yd = st["y"], st["yd"]
+        for j in range(um.shape[0]):
+            z = E @ np.concatenate([y - (X[j] - 0.5 * h * U[j]), yd - U[j]])   # deviation: exact flow
+            st["xend"] = X[j] + 0.5 * h * U[j]
+            y, yd = z[:m] + st["xend"], z[m:] + U[j]
+        st["y"], st["yd"] = y, yd
+
+    def scattered(self, us, xis, dudt):
+        """p_s = rho c (u_s - x') + rho c^2 N+ (xi_s - x): u_s the exact end value, the rest from the
+        state (x', and xi_s - x at the end of the last sub-step)."""
+        f = self.f
+        st = f._state
+        rc = f.rho * f.c
+        v = f._physical("cdaa2-v", -rc * st["yd"], self.basis_v)
+        k = f._physical("cdaa2-k", (rc * f.c) * self.mu * (st["xend"] - st["y"]), self.basis_n)
+        return rc * us + v + k
+
+
+_CLASSES = {cls.name: cls for cls in (PWA, VMA, DAA1, DAA2, CDAA2, DAA2D)}
 ORDERS = tuple(_CLASSES)
-ALIASES = {}                     # deprecated names still accepted -> current name
+ALIASES = {"daa2c": "daa2d"}     # deprecated names still accepted -> current name
 
 
 def order_class(name):

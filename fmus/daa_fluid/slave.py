@@ -34,8 +34,9 @@ class DAAFluidSlave(_base.UnitSlave):
                "W_fluid": "work"}
     parameters = (
         Param("order", "daa2", "", "fluid model: pwa (plane wave), vma (virtual mass), daa1, daa2 (paper eq. 20), "
-              "daa2c (curvature-corrected, passive)",
-              kind="String", choices=("pwa", "vma", "daa1", "daa2", "daa2c")),
+              "cdaa2 (curvature-corrected DAA2, exact for the sphere's n = 0, 1), daa2d (curvature in the "
+              "damping; daa2c is its deprecated name)",
+              kind="String", choices=_daa.ORDERS + tuple(_daa.ALIASES)),
         Param("substeps", 1, "", "fluid sub-steps per communication step", kind="Integer"),
         Param("front", "plane", "", "incident front: plane | spherical", kind="String",
               choices=("plane", "spherical")),

@@ -18,7 +18,8 @@ MODAL = {
     "pwa": ([1], [1]),
     "daa1": ([1, 0], [1, NU]),
     "daa2": ([1, NU, 0], [1, NU, NU * NU]),
-    "daa2c": ([1, NU, 0], [1, NU + 1, NU * NU]),       # beta = 1
+    "daa2d": ([1, NU, 0], [1, NU + 1, NU * NU]),       # beta = 1
+    "cdaa2": ([1, NU - 1, 0], [1, NU, NU * (NU - 1)]),  # n = 1: the exact impedance
 }
 
 
@@ -65,13 +66,13 @@ def run_fixed(mesh, op, order, dt, tau_end):
     return np.array(T), np.array(F)
 
 
-@pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2c"])
+@pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2d", "cdaa2"])
 def test_fixed_rigid_sphere_step_wave(sphere600, order):
     """Peak force within 2 % of the order's own modal prediction and within that prediction's error of
     the exact 4 pi a^2 P0 e^-tau sin tau.
 
     Measured (600 quads, dt = 10 us = 0.015 a/c): peak vs modal -0.44 % (pwa), +0.76 % (daa1),
-    +0.37 % (daa2), +0.49 % (daa2c); the modal peaks are 0.4167, 0.2988, 0.3390, 0.3143 against the exact
+    +0.37 % (daa2), +0.49 % (daa2d); the modal peaks are 0.4167, 0.2988, 0.3390, 0.3143 against the exact
     0.3224 (docs/daa.md §7 lists the same). Max deviation over tau <= 4 is 0.019-0.020 (the front sweeping the
     discrete panels), bounded here at 0.03."""
     mesh, op = sphere600
@@ -108,7 +109,7 @@ def run_free(mesh, op, order, rho_s, dt, tau_end, a=A_S, wave=None):
     return np.array(vs), np.array(ps), f
 
 
-@pytest.mark.parametrize("order", ["daa1", "daa2", "daa2c"])
+@pytest.mark.parametrize("order", ["daa1", "daa2", "daa2d"])
 @pytest.mark.parametrize("ratio, dt_a, tau_end", [(1.0, 0.005, 8.0), (7.85, 0.01, 12.0)])
 def test_free_rigid_sphere_late_velocity(sphere600, order, ratio, dt_a, tau_end):
     """Late-time velocity 3 P0 / [rho c (1 + 2 rho_s/rho)] within 1 %.
@@ -116,11 +117,121 @@ def test_free_rigid_sphere_late_velocity(sphere600, order, ratio, dt_a, tau_end)
     Error budget measured (daa1, rho_s/rho = 7.85, dt = 0.005 a/c): 96 / 216 / 600 panels -> +1.19 % /
     +0.54 % / +0.25 %: the polyhedral body's added mass M_a/(rho V_h) = 0.520 / 0.509 / 0.503 instead of
     1/2. Plus the lag of the staggered step, O(rho c dt / ((rho_s + rho/2) a)). Measured at 600 panels:
-    rho_s/rho = 1 (dt = 0.005 a/c): daa1 +0.21 %, daa2 +0.21 %, daa2c +0.33 %; rho_s/rho = 7.85
+    rho_s/rho = 1 (dt = 0.005 a/c): daa1 +0.21 %, daa2 +0.21 %, daa2d +0.33 %; rho_s/rho = 7.85
     (dt = 0.01 a/c): +0.24 %, +0.24 %, +0.35 %; first order in dt (daa1, ratio 1: +0.34 / +0.21 / +0.09 %
-    at dt = 0.01 / 0.005 / 0.0025 a/c, daa2c +0.59 / +0.33 / +0.15 %). The velocity is converged (to 1e-4) by tau = 8 (ratio 1)
+    at dt = 0.01 / 0.005 / 0.0025 a/c, daa2d +0.59 / +0.33 / +0.15 %). The velocity is converged (to 1e-4) by tau = 8 (ratio 1)
     and tau = 12 (ratio 7.85)."""
     mesh, op = sphere600
     vs, _, _ = run_free(mesh, op, order, ratio * RHO, dt_a * A_S / C, tau_end)
     v_inf = 3 * P0 / (RHO * C * (1 + 2 * ratio))
     assert vs[-1] == pytest.approx(v_inf, rel=0.01)
+
+
+def cdaa2_impedance(n):
+    """cdaa2's sphere impedance p_n/(rho c u_n) = (q^2 + n q)/(q^2 + (n + 1) q + n (n + 1)), q = s a/c
+    (docs/daa.md §3.2): numerator, denominator in q."""
+    return [1, n, 0], [1, n + 1, n * (n + 1)]
+
+
+def test_cdaa2_impedance_is_exact_for_n0_and_n1():
+    """The closed form equals the exact -k_n/k_n' for n = 0, 1 (docs/daa.md §3.1) identically, and
+    not for n = 2 (checked on a grid of q, exact rational arithmetic up to round-off)."""
+    q = np.linspace(0.01, 20, 500) * (1 + 0.3j)
+    exact = {0: q / (q + 1), 1: q * (q + 1) / (q**2 + 2 * q + 2),
+             2: q * (q**2 + 3 * q + 3) / (q**3 + 4 * q**2 + 9 * q + 9)}
+    for n, ex in exact.items():
+        num, den = cdaa2_impedance(n)
+        z = np.polyval(num, q) / np.polyval(den, q)
+        assert (np.abs(z - ex).max() < 1e-13) == (n < 2), n
+
+
+@pytest.mark.parametrize("n", range(5))
+def test_cdaa2_sphere_mode_matches_closed_form(sphere600, n):
+    """A step in wall velocity V P_n(cos theta) (no incident wave): the P_n part of the unit's scattered
+    pressure against the step response of cdaa2's own modal impedance, n = 0..4, tau = c t/a <= 4.
+    The integrator is exact for the held input; what remains is the 600-panel sphere (its eigenvalues
+    off a/(n + 1) and P_n not exactly a discrete eigenvector): measured max deviation 0.00002 / 0.0004 /
+    0.0013 / 0.0015 / 0.0005 rho c V for n = 0..4; bound 0.005 rho c V (a 1 % error in the late-time added
+    mass a/(n + 1) alone would show as more than that at n = 1)."""
+    from numpy.polynomial import legendre
+    mesh, op = sphere600
+    quiet = IncidentWave.plane((1, 0, 0), (-10, 0, 0), P0=0.0, theta=np.inf, rho=RHO, c=C)
+    f = DAAFluid(mesh, rho=RHO, c=C, order="cdaa2", wave=quiet).assemble(operator=op).initialize()
+    mu = f.centroids[:, 0] / np.linalg.norm(f.centroids, axis=1)
+    Pn = legendre.legval(mu, [0] * n + [1])
+    w = f.areas * Pn
+    dt, steps = 0.01 * A_S / C, 400
+    un, T, P = np.zeros(mesh.n_cells), [], []
+    for k in range(steps):
+        f.step_normal(k * dt, dt, un, Pn)
+        un = un + dt * Pn
+        T.append((k + 1) * dt * C / A_S)
+        P.append((w @ f.p_sca) / (w @ Pn) / (RHO * C))
+    tt = np.concatenate([[0.0], T])
+    _, ref, _ = signal.lsim(cdaa2_impedance(n), np.ones_like(tt), tt)
+    assert np.abs(np.array(P) - ref[1:]).max() < 0.005
+
+
+def test_cdaa2_translational_added_mass(sphere600):
+    """Rigid sphere in uniform acceleration alpha (no incident wave): the late force is -M_a alpha with
+    cdaa2's late-time impedance q/(n + 1) (docs/daa.md §3.2), i.e. rho a/2 per unit area for the n = 1
+    mode: M_a = 2/3 pi rho a^3. The motion held over each communication step (docs/daa.md §4.2) lags
+    the force by O(dt) for every order (measured -1.0 % per 0.01 a/c, identical for daa2), so the force
+    is extrapolated from dt = 0.02 and 0.01 a/c (Richardson, first order). Against the discrete
+    operator's own added mass e^T M_f e (the polyhedron) to 0.1 % (measured on 216 panels: 6e-5),
+    against 2/3 pi rho a^3 to 1 % (the 600-panel polyhedron's is 0.45 % below). By tau = 10 the n = 1
+    transient (exp(-tau)) is 5e-5 of the force."""
+    mesh, op = sphere600
+    quiet = IncidentWave.plane((1, 0, 0), (-10, 0, 0), P0=0.0, theta=np.inf, rho=RHO, c=C)
+    alpha, out = 100.0, []
+    for dt_a in (0.02, 0.01):
+        f = DAAFluid(mesh, rho=RHO, c=C, order="cdaa2", wave=quiet).assemble(operator=op).initialize()
+        nx = f.normals[:, 0]
+        dt = dt_a * A_S / C
+        for k in range(int(round(10 / dt_a))):
+            t = k * dt
+            f.step_normal(t, dt, 0.5 * alpha * t**2 * nx, alpha * t * nx)
+        out.append(np.sum(f.p * f.areas * nx) / alpha)
+    M_a = 2 * out[1] - out[0]
+    assert M_a == pytest.approx(nx @ (f.added_mass_matrix @ nx), rel=1e-3)
+    assert M_a == pytest.approx(2 / 3 * np.pi * RHO * A_S**3, rel=0.01)
+
+
+def free_sphere_exact(rho_s, tau):
+    """Free rigid sphere (density rho_s) in the plane step wave P0 from the exact n = 1 impedance (which
+    is cdaa2's): velocity V / (P0/(rho c)) and displacement X / (P0 a/(rho c^2)) along the wave at the
+    dimensionless times tau = c t/a. Modal force F = 4/3 pi a^2 (p_inc,1 + p_s1) with the lit pole at
+    mu = 1: p_inc,1 = 3/4 P0 (1 - mu0^2), u_i,1 = -P0/(2 rho c) (1 - mu0^3), mu0 = max(1 - tau, -1),
+    u_s1 = -V - u_i,1 (the body's v_n = -V mu), p_s1 = rho c z_1 u_s1."""
+    from scipy.integrate import solve_ivp
+    Az, Bz, Cz, Dz = signal.tf2ss(*MODAL["exact"])
+    m = rho_s * 4 / 3 * np.pi / (RHO * 4 / 3 * np.pi)     # M / (rho a^3 4/3 pi) in these units
+
+    def rhs(t, y):
+        xz, v = y[:2], y[2]
+        mu0 = max(1 - t, -1.0)
+        pinc1 = 0.75 * (1 - mu0**2)
+        u = -v + 0.5 * (1 - mu0**3)
+        p1 = (Cz @ xz)[0] + Dz[0, 0] * u
+        return np.concatenate([Az @ xz + Bz[:, 0] * u, [(pinc1 + p1) / m, v]])
+    sol = solve_ivp(rhs, (0, tau[-1]), np.zeros(4), t_eval=tau, rtol=1e-10, atol=1e-12, max_step=0.01)
+    return sol.y[2], sol.y[3]
+
+
+def test_cdaa2_free_rigid_sphere_motion_is_exact(sphere600):
+    """Free rigid sphere, rho_s/rho = 1, plane step wave: velocity and displacement (the drift) against
+    the exact n = 1 solution (``free_sphere_exact``), tau <= 8. The ODE reference reproduces the late
+    velocity 3 P0/[rho c (1 + 2 rho_s/rho)] to 1e-6 (asserted). Budget: the 600-panel body's added
+    mass (+0.5 %) and the staggered lag (first order, dt = 0.005 a/c); measured max velocity error
+    0.37 % of the late velocity (late +0.21 %), displacement at tau = 8 +0.27 %; bounds 1 %."""
+    mesh, op = sphere600
+    dt_a, tau_end = 0.005, 8.0
+    vs, _, f = run_free(mesh, op, "cdaa2", RHO, dt_a * A_S / C, tau_end)
+    tau = dt_a * np.arange(1, len(vs) + 1)
+    V, X = free_sphere_exact(RHO, tau)
+    v_inf = 3.0 / 3.0                                      # 3 / (1 + 2 rho_s/rho), units P0/(rho c)
+    assert V[-1] == pytest.approx(v_inf, rel=1e-6)
+    scale = P0 / (RHO * C)
+    assert np.abs(vs / scale - V).max() < 0.01 * v_inf
+    xs = np.cumsum(vs) * dt_a * A_S / C                    # the body displacement (rectangle rule)
+    assert xs[-1] == pytest.approx(X[-1] * P0 * A_S / (RHO * C**2), rel=0.01)

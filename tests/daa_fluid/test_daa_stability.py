@@ -1,4 +1,4 @@
-"""Stability of every order for any communication step, and the daa2c proof on a capped cylinder
+"""Stability of every order for any communication step, and the daa2d proof on a capped cylinder
 (where the curvature matrix K does not commute with L); rollback, cavitation floor, work, bad input."""
 import math
 
@@ -41,7 +41,7 @@ def small_sphere():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dt", [1e-7, 1e-6, 1e-5, 5e-5])
-@pytest.mark.parametrize("order", ["pwa", "vma", "daa1", "daa2", "daa2c"])
+@pytest.mark.parametrize("order", ["pwa", "vma", "daa1", "daa2", "daa2d", "cdaa2"])
 def test_free_sphere_long_run_no_growth(small_sphere, order, dt):
     """Steel sphere a = 2 cm (96 panels) in a plane step wave, run for max(50 a/c, 400 dt): the
     scattered pressure must decay (late max < 5 % of the early max; measured <= 5.1e-3 (pwa at 0.1 us,
@@ -67,9 +67,10 @@ def cylinder():
 
 
 def one_step_map(f, dt, pending):
-    """Matrix of the homogeneous daa2c step on the modal state (y, y') = (Phi^T A chi, Phi^T A chi')
+    """Matrix of the homogeneous daa2d step on the modal state (y, y') = (Phi^T A chi, Phi^T A chi')
     (incident zero, body at rest); ``pending`` = B-flow length carried from the previous step (0 on the
-    first step, dt/2 in steady stepping, which takes the cached-Q route)."""
+    first step, dt/2 in steady stepping, which takes the cached-Q route). For cdaa2 (``pending``
+    unused) the state (x, x') in its V coordinates, which is then the deviation (e, w) itself."""
     m = f.mesh.n_cells
     z = np.zeros((m, 3))
     base = f.get_state()
@@ -89,8 +90,8 @@ def one_step_map(f, dt, pending):
 
 
 @pytest.mark.parametrize("form", ["dense", "thin"])
-def test_daa2c_discrete_map_is_non_expansive_on_capped_cylinder(cylinder, form, monkeypatch):
-    """Proof of stability where K and L do not commute: the one-step map of the free daa2c state,
+def test_daa2d_discrete_map_is_non_expansive_on_capped_cylinder(cylinder, form, monkeypatch):
+    """Proof of stability where K and L do not commute: the one-step map of the free daa2d state,
     written in the energy coordinates (sqrt(beta) c Lam^-1 y, y') of the A-orthonormal eigenbasis, has
     2-norm <= 1 (no growth, not even transient) for dt from 0.1 us to 1 ms, on both B-flow routes
     (first step: physical; steady stepping: cached modal Q, applied in both forms: dense D or
@@ -101,7 +102,7 @@ def test_daa2c_discrete_map_is_non_expansive_on_capped_cylinder(cylinder, form, 
     monkeypatch.setattr(orders, "_THIN", 1.0 if form == "thin" else -1.0)
     mesh, op = cylinder
     wave = IncidentWave.step([0, 1.0, 0], [0, -0.1, 0], P0, t0=1.0, c=C, rho=RHO)   # arrives at 1 s
-    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2c", wave=wave)
+    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2d", wave=wave)
     f.assemble(operator=op).initialize(0.0)
     K = f.curvature
     L = op.Phi @ (op.lam[:, None] * (op.Phi.T * op.A[None, :]))          # L_s
@@ -127,7 +128,7 @@ def test_b_flow_forms_equal_the_exact_correction(element_size, monkeypatch):
     mesh = capped_cylinder(1.2, 0.1, element_size, n_circ=32) if element_size < 0.03 else \
         capped_cylinder(1.2, 0.1, element_size)
     wave = IncidentWave.step([1.0, 0, 0], [-1.0, 0, 0], P0, c=C, rho=RHO)
-    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2c", wave=wave).assemble()
+    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2d", wave=wave).assemble()
     z = np.random.default_rng(0).normal(size=mesh.n_cells)
     d = -np.expm1(-C * f.curvature * 1e-6)
     exact = f._Phi.T @ (f.areas * d * (f._Phi @ z))
@@ -143,14 +144,12 @@ def test_b_flow_forms_equal_the_exact_correction(element_size, monkeypatch):
         assert np.abs(got - exact).max() < 1e-6 * np.abs(exact).max()
 
 
-@pytest.mark.parametrize("dt", [1e-6, 5e-5])
-def test_daa2c_free_capped_cylinder_long_run(cylinder, dt):
-    """Rigid free steel capped cylinder, side-on step wave, daa2c, 50 radius transit times (and >= 400
-    steps): scattered pressure decays, velocity finite."""
-    mesh, op = cylinder
+def cylinder_run(mesh, op, order, dt, free):
+    """Capped cylinder side-on in a plane step wave for 50 radius transit times (and >= 400 steps), the
+    body fixed (fluid alone) or a free rigid steel body staggered with the fluid: max |p_sca| history."""
     wave = IncidentWave.step([0, 1.0, 0], [0, -0.1, 0], P0, c=C, rho=RHO)
     t_end = max(50 * 0.1 / C, 400 * dt)
-    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2c", wave=wave)
+    f = DAAFluid(mesh, rho=RHO, c=C, order=order, wave=wave)
     f.assemble(operator=op).initialize(0.0)
     M = 7850.0 * mesh.signed_volume()
     An = f.areas[:, None] * f.normals
@@ -158,18 +157,28 @@ def test_daa2c_free_capped_cylinder_long_run(cylinder, dt):
     for _ in range(int(math.ceil(t_end / dt))):
         f.step(t, dt, np.broadcast_to(X, (mesh.n_cells, 3)), np.broadcast_to(V, (mesh.n_cells, 3)))
         t += dt
-        Vn = V - dt * (f.p @ An) / M
-        X, V = X + 0.5 * dt * (V + Vn), Vn
+        if free:
+            Vn = V - dt * (f.p @ An) / M
+            X, V = X + 0.5 * dt * (V + Vn), Vn
         ps.append(np.abs(f.p_sca).max())
     ps = np.array(ps)
     assert np.all(np.isfinite(ps)) and np.all(np.isfinite(V))
+    return ps
+
+
+@pytest.mark.parametrize("dt", [1e-6, 5e-5])
+def test_daa2d_free_capped_cylinder_long_run(cylinder, dt):
+    """Rigid free steel capped cylinder, side-on step wave, daa2d: scattered pressure decays (late max
+    < 5 % of the max), velocity finite."""
+    mesh, op = cylinder
+    ps = cylinder_run(mesh, op, "daa2d", dt, free=True)
     assert ps[int(0.8 * len(ps)):].max() < 0.05 * ps.max()
 
 
 def test_rollback_is_bit_identical():
     mesh = sphere(1.0, 96, kind="quad")
     wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], P0, 2e-4, c=C, rho=RHO)
-    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2c", wave=wave, substeps=3).assemble().initialize(0.0)
+    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2d", wave=wave, substeps=3).assemble().initialize(0.0)
     rng = np.random.default_rng(1)
     t, dt = 0.0, 2e-5
     u = rng.normal(size=(96, 3)) * 1e-4
@@ -248,13 +257,13 @@ def test_bad_input_raises():
         f.step(1.0, 1e-5, np.zeros((96, 3)), np.zeros((96, 3)))
 
 
-@pytest.mark.parametrize("order", ["daa1", "daa2", "daa2c"])
+@pytest.mark.parametrize("order", ["daa1", "daa2", "daa2d", "cdaa2"])
 def test_substeps_equal_smaller_communication_steps(order):
     """For a fixed body (input continuous across steps) k sub-steps of dt/k reproduce k steps of dt/k
-    (same incident samples, same exact sub-step maps; merged B half-steps of daa2c): equal to the
+    (same incident samples, same exact sub-step maps; merged B half-steps of daa2d): equal to the
     precision of the single-precision increments of the projections and the output (DAAFluid._project,
     _physical: ~1e-7 of the per-step changes, refreshed exactly every 50 steps, accumulated differently
-    by the two runs). Measured max difference 1.0e-8 / 1.6e-9 / 1.3e-9 P0 (daa1 / daa2 / daa2c); one
+    by the two runs). Measured max difference 1.0e-8 / 1.6e-9 / 1.3e-9 P0 (daa1 / daa2 / daa2d); one
     step of 4 dt instead (the same input sampled once) is off by 0.11 / 0.065 / 0.053 P0."""
     mesh = sphere(1.0, 96, kind="quad")
     wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], P0, 3e-4, c=C, rho=RHO)
@@ -270,12 +279,12 @@ def test_substeps_equal_smaller_communication_steps(order):
         np.testing.assert_allclose(f4.p, f1.p, rtol=0, atol=1e-7 * P0)
 
 
-@pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2c"])
+@pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2d", "cdaa2"])
 def test_early_time_doubling_sign_convention(order):
     """Just after the front reaches a panel of a fixed body, p = p_i (1 - e.n) (docs/daa.md §1: doubling on
     a lit face at normal incidence, zero on a face the wave leaves): u_s = -u_i = -(p_i/rho c) e.n and
     p_s = rho c u_s. The DAA states add O(c dt/lam_min) ~ 1e-4 at dt = 10 ns on this mesh, and O(c dt kappa)
-    for daa2c; tolerance 1e-3."""
+    for daa2d; tolerance 1e-3."""
     mesh = sphere(1.0, 96, kind="quad")
     e = np.array([1.0, 0, 0])
     wave = IncidentWave.step(e, [-1.2, 0, 0], P0, c=C, rho=RHO)           # reaches x = -1.2 at t = 0
@@ -291,14 +300,14 @@ def test_early_time_doubling_sign_convention(order):
     np.testing.assert_allclose(f.p[hit] / f.p_inc[hit], 1 - en, rtol=1e-3)
 
 
-def test_daa2c_round_off_varying_steps_use_the_cached_operator():
+def test_daa2d_round_off_varying_steps_use_the_cached_operator():
     """Steps formed as differences of integer-ns times (as libcosim does) differ by round-off; they must
     share the cached B-flow matrix and agree with constant steps to round-off (relative 1e-9)."""
     mesh = sphere(1.0, 96, kind="quad")
     wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], P0, 3e-4, c=C, rho=RHO)
     z = np.zeros((96, 3))
-    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2c", wave=wave).assemble()
-    g = DAAFluid(mesh, rho=RHO, c=C, order="daa2c", wave=wave).assemble(operator=f._bem)
+    f = DAAFluid(mesh, rho=RHO, c=C, order="daa2d", wave=wave).assemble()
+    g = DAAFluid(mesh, rho=RHO, c=C, order="daa2d", wave=wave).assemble(operator=f._bem)
     f.initialize(0.0)
     g.initialize(0.0)
     dts = set()
@@ -311,17 +320,17 @@ def test_daa2c_round_off_varying_steps_use_the_cached_operator():
     np.testing.assert_allclose(f.p, g.p, rtol=0, atol=1e-9 * P0)
 
 
-@pytest.mark.parametrize("order", ["daa1", "daa2", "daa2c"])
+@pytest.mark.parametrize("order", ["daa1", "daa2", "daa2d", "cdaa2"])
 @pytest.mark.parametrize("a_num", [0.5, 1.5, 1.9])
 def test_light_wall_staggered_coupling_stays_bounded(order, a_num):
     """Light wall: every panel of a 10 cm sphere is an independent mass per area m moving along its
     normal (m dv/dt = -p), staggered with the fluid like the master; dashpot number a = rho c dt/m up to
     1.9 (< 2, the explicit limit) at dt = 20 us, exponential pulse (after it the walls coast: no
     stiffness, and p -> 0 for steady motion). The breathing mode has kappa lam ~ 1: interpolating the
-    structure input from the previous step made daa2c grow by ~1.3-1.8 per step there (one-mode
+    structure input from the previous step made daa2d grow by ~1.3-1.8 per step there (one-mode
     analysis), holding it (as implemented) is stable. Measured late/early max |v|: daa1 0.91 / 0.82 /
-    0.71, daa2 1.00 / 0.84 / 0.74, daa2c 0.93 / 0.87 / 0.87 for a = 0.5 / 1.5 / 1.9 (the interpolating
-    variant failed this test for daa2c at 1.5 and 1.9 and daa2 at 1.9). Bound: late max |v| no larger
+    0.71, daa2 1.00 / 0.84 / 0.74, daa2d 0.93 / 0.87 / 0.87 for a = 0.5 / 1.5 / 1.9 (the interpolating
+    variant failed this test for daa2d at 1.5 and 1.9 and daa2 at 1.9). Bound: late max |v| no larger
     than the early maximum (the walls coast at constant speed after the pulse; daa2 at a = 0.5 reaches
     it from below, equal to 4e-14, hence the round-off allowance)."""
     a = 0.1
@@ -344,3 +353,63 @@ def test_light_wall_staggered_coupling_stays_bounded(order, a_num):
     hist = np.array(hist)
     assert np.all(np.isfinite(hist))
     assert hist[-100:].max() <= hist[:300].max() * (1 + 1e-12)   # coasting walls: equal up to round-off
+
+
+@pytest.fixture(scope="module")
+def cylinder354():
+    m = capped_cylinder(1.2, 0.1, 0.05)          # 354 panels: the coarse paper cylinder (Table 2 geometry)
+    return m, added_mass_operator(m)
+
+
+def test_cdaa2_stiffness_is_projected_onto_its_non_negative_part(cylinder354):
+    """N = L^-1 - K is indefinite on the capped cylinder (one generalised eigenvalue mu < 0 of
+    (Phi^T A N Phi, Lam): measured -6.2 1/m^2 against the next +7.5) and is replaced by its
+    non-negative part, reported in ``clipped``; on the sphere nothing is clipped (mu_min = 0.001/a^2
+    for the discrete breathing mode)."""
+    mesh, op = cylinder354
+    wave = IncidentWave.step([1.0, 0, 0], [-1.0, 0, 0], P0, c=C, rho=RHO)
+    f = DAAFluid(mesh, rho=RHO, c=C, order="cdaa2", wave=wave).assemble(operator=op)
+    assert f._order.clipped["modes"] == 1 and f._order.clipped["mu_min"] < 0
+    assert f._order.mu.min() == 0.0
+    s = sphere(1.0, 96, kind="quad")
+    g = DAAFluid(s, rho=RHO, c=C, order="cdaa2", wave=wave).assemble()
+    assert g._order.clipped["modes"] == 0 and g._order.clipped["mu_min"] > 0
+
+
+def test_cdaa2_discrete_map_does_not_increase_the_energy_on_capped_cylinder(cylinder354):
+    """Proof of stability where K and L do not commute: the fluid energy E = 1/2 |x'|^2 + 1/2 c^2
+    sum mu+ x^2 (V coordinates: kinetic energy of the added mass, spring energy of N+) never grows in
+    one step of the actual integrator, for dt = 0.1 us .. 1 ms: Q - M^T Q M is positive
+    semi-definite (Q = diag(c^2 mu+, 1)): the step is the exact exponential of the dissipative
+    deviation system (dE/dt = -c w^T W^T Lam^-1 W w <= 0). Measured smallest eigenvalue of
+    (Q - M^T Q M) / ||Q||: >= -2e-12 (round-off of the 708 x 708 map); bound -1e-9."""
+    mesh, op = cylinder354
+    wave = IncidentWave.step([0, 1.0, 0], [0, -0.1, 0], P0, t0=1.0, c=C, rho=RHO)   # arrives at 1 s
+    f = DAAFluid(mesh, rho=RHO, c=C, order="cdaa2", wave=wave).assemble(operator=op).initialize(0.0)
+    m = mesh.n_cells
+    q = np.concatenate([C**2 * f._order.mu, np.ones(m)])
+    for dt in (1e-7, 1e-5, 1e-3):
+        Mp = one_step_map(f, dt, 0.0)
+        D = np.diag(q) - Mp.T @ (q[:, None] * Mp)
+        D = 0.5 * (D + D.T)
+        assert np.linalg.eigvalsh(D).min() >= -1e-9 * q.max(), dt
+
+
+@pytest.mark.parametrize("dt", [1e-6, 1e-4, 1e-3])
+@pytest.mark.parametrize("free", [False, True])
+def test_cdaa2_capped_cylinder_long_run(cylinder354, dt, free):
+    """Capped cylinder (354 panels), cdaa2, fluid alone (fixed body) or coupled with a free rigid steel
+    body (``cylinder_run``): the scattered pressure decays (late max < 5 % of the max; measured <= 1e-6
+    at 0.1 ms, fixed, where a Strang splitting of spring and dashpot had left ~0.08) and stays finite."""
+    mesh, op = cylinder354
+    ps = cylinder_run(mesh, op, "cdaa2", dt, free)
+    assert ps[int(0.8 * len(ps)):].max() < 0.05 * ps.max()
+
+
+def test_deprecated_order_name_is_accepted_with_a_warning():
+    """``daa2c`` (the former name of ``daa2d``) still runs existing cases, with a DeprecationWarning."""
+    mesh = sphere(1.0, 96, kind="quad")
+    wave = IncidentWave.step([1.0, 0, 0], [-1.0, 0, 0], P0, c=C, rho=RHO)
+    with pytest.warns(DeprecationWarning, match="daa2d"):
+        f = DAAFluid(mesh, rho=RHO, c=C, order="daa2c", wave=wave)
+    assert f.order == "daa2d" and type(f._order).__name__ == "DAA2D"
