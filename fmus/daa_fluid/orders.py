@@ -16,6 +16,7 @@ The orders share the fluid's modal machinery (``DAAFluid._project``, ``_physical
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 from scipy.linalg import expm
@@ -24,6 +25,7 @@ __all__ = ["ORDERS", "ALIASES", "order_class"]
 
 _BETA = 1.0
 _THIN = 0.3            # largest fraction of panels off the common curvature for the thin B-flow form
+_SHARED = weakref.WeakKeyDictionary()   # BEM operator -> cdaa2 set-up (CDAA2.setup)
 
 
 def _hkey(h):
@@ -271,9 +273,20 @@ class CDAA2(Order):
     matvecs = 8                  # two projections, the 2N x 2N flow (4), the output (two)
 
     def setup(self):
+        """The spring's generalised eigen-decomposition and the bases, once per operator, curvature and
+        c (kept with the operator in ``_SHARED``, so fluids sharing one operator share it too)."""
         f = self.f
-        if f._bem is None:
-            return
+        key = (f.c, f.curvature.tobytes(), f.areas.tobytes())
+        shared = _SHARED.setdefault(f._bem, {})
+        if key not in shared:
+            shared.clear()
+            shared[key] = self._decompose()
+        self._shared = shared[key]
+        for name in ("clipped", "mu", "omega", "W", "basis_in", "basis_v", "basis_n"):
+            setattr(self, name, self._shared[name])
+
+    def _decompose(self):
+        f = self.f
         lam, Phi, c = f._lam, f._Phi, f.c
         AK = f.areas * f.curvature
         Khat = (Phi * AK[:, None]).T @ Phi                     # Phi^T A K Phi (N, N) 1/m
@@ -284,16 +297,17 @@ class CDAA2(Order):
         mu, W = np.linalg.eigh(Nt)                              # generalised eigenvalues [1/m^2]
         floor = -1e-9 * float(np.abs(mu).max())                 # round-off of the eigensolver
         neg = mu < floor
-        self.clipped = {"modes": int(neg.sum()), "mu_min": float(mu.min()), "mu_max": float(mu.max())}
-        self.mu = np.maximum(mu, 0.0)
-        self.omega = c * np.sqrt(self.mu)                        # C-flow frequencies [rad/s]
-        self.W = W
+        out = {"clipped": {"modes": int(neg.sum()), "mu_min": float(mu.min()), "mu_max": float(mu.max())}}
+        out["mu"] = np.maximum(mu, 0.0)
+        out["omega"] = c * np.sqrt(out["mu"])                   # undamped frequencies [rad/s]
+        out["W"] = W
         Psi = Phi * r[None, :] @ W                              # x_phys = Psi x_V
         Psi2 = Phi * np.sqrt(lam)[None, :] @ W                  # x_V = Psi2^T A x_phys; N+ Psi = Psi2 mu+
-        self.basis_in = (Psi2, Psi2.astype(np.float32))
-        self.basis_v = (Psi, Psi.astype(np.float32))
-        self.basis_n = (Psi2, self.basis_in[1])
-        self._E = None
+        out["basis_in"] = (Psi2, Psi2.astype(np.float32))
+        out["basis_v"] = (Psi, Psi.astype(np.float32))
+        out["basis_n"] = out["basis_in"]
+        out["flows"] = {}
+        return out
 
     def init_state(self, st, m):
         st["y"] = np.zeros(m)                                   # x in V coordinates (m)
@@ -304,16 +318,18 @@ class CDAA2(Order):
     def _flow(self, h):
         """exp(h J) of the free deviation system in V coordinates, z = (e, w):
         e' = w, w' = -c^2 mu+ e - c W^T Lam^-1 W w; (2N, 2N), once per distinct h (scipy.linalg.expm)."""
-        if self._E is None or self._E[0] != h:
-            self._E = None
+        flows = self._shared["flows"]
+        if h not in flows:
+            if len(flows) >= 4:
+                flows.clear()
             m = self.mu.size
             J = np.zeros((2 * m, 2 * m))
             J[:m, m:] = np.eye(m)
             J[m:, :m] = -np.diag(self.f.c**2 * self.mu)
             Dm = (self.W.T / self.f._lam[None, :]) @ self.W
             J[m:, m:] = -self.f.c * 0.5 * (Dm + Dm.T)
-            self._E = (h, expm(h * J))
-        return self._E[1]
+            flows[h] = expm(h * J)
+        return flows[h]
 
     def advance(self, um, xim, h):
         f = self.f

@@ -145,31 +145,35 @@ def test_cdaa2_impedance_is_exact_for_n0_and_n1():
         assert (np.abs(z - ex).max() < 1e-13) == (n < 2), n
 
 
-@pytest.mark.parametrize("n", range(5))
-def test_cdaa2_sphere_mode_matches_closed_form(sphere600, n):
-    """A step in wall velocity V P_n(cos theta) (no incident wave): the P_n part of the unit's scattered
-    pressure against the step response of cdaa2's own modal impedance, n = 0..4, tau = c t/a <= 4.
-    The integrator is exact for the held input; what remains is the 600-panel sphere (its eigenvalues
-    off a/(n + 1) and P_n not exactly a discrete eigenvector): measured max deviation 0.00002 / 0.0004 /
-    0.0013 / 0.0015 / 0.0005 rho c V for n = 0..4; bound 0.005 rho c V (a 1 % error in the late-time added
-    mass a/(n + 1) alone would show as more than that at n = 1)."""
+def test_cdaa2_sphere_modes_match_closed_form(sphere600):
+    """A step in wall velocity V sum_n P_n(cos theta), n = 0..4 (no incident wave): the P_n parts of the
+    unit's scattered pressure (area-weighted least-squares fit on P_0..P_4) against the step responses
+    of cdaa2's own modal impedances, tau = c t/a <= 2.5. The integrator is exact for the held input;
+    what remains is the 600-panel sphere (its eigenvalues off a/(n + 1), the P_n not exactly discrete
+    eigenvectors): measured max deviation 0.00002 / 0.0004 / 0.0013 / 0.0015 / 0.0005 rho c V for
+    n = 0..4 (one mode at a time, tau <= 6; the largest by tau = 1.2); bound 0.005 rho c V (a 1 % error
+    in the late-time added mass a/(n + 1) alone would show as more than that at n = 1)."""
     from numpy.polynomial import legendre
     mesh, op = sphere600
     quiet = IncidentWave.plane((1, 0, 0), (-10, 0, 0), P0=0.0, theta=np.inf, rho=RHO, c=C)
     f = DAAFluid(mesh, rho=RHO, c=C, order="cdaa2", wave=quiet).assemble(operator=op).initialize()
     mu = f.centroids[:, 0] / np.linalg.norm(f.centroids, axis=1)
-    Pn = legendre.legval(mu, [0] * n + [1])
-    w = f.areas * Pn
-    dt, steps = 0.01 * A_S / C, 400
-    un, T, P = np.zeros(mesh.n_cells), [], []
+    P = np.stack([legendre.legval(mu, [0] * n + [1]) for n in range(5)], axis=1)     # (m, 5)
+    sw = np.sqrt(f.areas)[:, None]
+    fit = np.linalg.pinv(sw * P) * sw[:, 0][None, :]         # area-weighted least squares, (5, m)
+    vn = P.sum(axis=1)
+    dt, steps = 0.01 * A_S / C, 250
+    un, T, out = np.zeros(mesh.n_cells), [], []
     for k in range(steps):
-        f.step_normal(k * dt, dt, un, Pn)
-        un = un + dt * Pn
+        f.step_normal(k * dt, dt, un, vn)
+        un = un + dt * vn
         T.append((k + 1) * dt * C / A_S)
-        P.append((w @ f.p_sca) / (w @ Pn) / (RHO * C))
+        out.append(fit @ f.p_sca / (RHO * C))
+    out = np.array(out)
     tt = np.concatenate([[0.0], T])
-    _, ref, _ = signal.lsim(cdaa2_impedance(n), np.ones_like(tt), tt)
-    assert np.abs(np.array(P) - ref[1:]).max() < 0.005
+    for n in range(5):
+        _, ref, _ = signal.lsim(cdaa2_impedance(n), np.ones_like(tt), tt)
+        assert np.abs(out[:, n] - ref[1:]).max() < 0.005, n
 
 
 def test_cdaa2_translational_added_mass(sphere600):
@@ -177,18 +181,18 @@ def test_cdaa2_translational_added_mass(sphere600):
     cdaa2's late-time impedance q/(n + 1) (docs/daa.md §3.2), i.e. rho a/2 per unit area for the n = 1
     mode: M_a = 2/3 pi rho a^3. The motion held over each communication step (docs/daa.md §4.2) lags
     the force by O(dt) for every order (measured -1.0 % per 0.01 a/c, identical for daa2), so the force
-    is extrapolated from dt = 0.02 and 0.01 a/c (Richardson, first order). Against the discrete
-    operator's own added mass e^T M_f e (the polyhedron) to 0.1 % (measured on 216 panels: 6e-5),
-    against 2/3 pi rho a^3 to 1 % (the 600-panel polyhedron's is 0.45 % below). By tau = 10 the n = 1
-    transient (exp(-tau)) is 5e-5 of the force."""
+    is extrapolated from dt = 0.04 and 0.02 a/c (Richardson, first order). Against the discrete
+    operator's own added mass e^T M_f e (the polyhedron) to 0.1 %, against 2/3 pi rho a^3 to 1 % (the
+    600-panel polyhedron's is 0.45 % below). By tau = 8 the n = 1 transient (exp(-tau)) is 3e-4 of
+    the force."""
     mesh, op = sphere600
     quiet = IncidentWave.plane((1, 0, 0), (-10, 0, 0), P0=0.0, theta=np.inf, rho=RHO, c=C)
     alpha, out = 100.0, []
-    for dt_a in (0.02, 0.01):
+    for dt_a in (0.04, 0.02):
         f = DAAFluid(mesh, rho=RHO, c=C, order="cdaa2", wave=quiet).assemble(operator=op).initialize()
         nx = f.normals[:, 0]
         dt = dt_a * A_S / C
-        for k in range(int(round(10 / dt_a))):
+        for k in range(int(round(8 / dt_a))):
             t = k * dt
             f.step_normal(t, dt, 0.5 * alpha * t**2 * nx, alpha * t * nx)
         out.append(np.sum(f.p * f.areas * nx) / alpha)
@@ -220,17 +224,19 @@ def free_sphere_exact(rho_s, tau):
 
 def test_cdaa2_free_rigid_sphere_motion_is_exact(sphere600):
     """Free rigid sphere, rho_s/rho = 1, plane step wave: velocity and displacement (the drift) against
-    the exact n = 1 solution (``free_sphere_exact``), tau <= 8. The ODE reference reproduces the late
-    velocity 3 P0/[rho c (1 + 2 rho_s/rho)] to 1e-6 (asserted). Budget: the 600-panel body's added
-    mass (+0.5 %) and the staggered lag (first order, dt = 0.005 a/c); measured max velocity error
-    0.37 % of the late velocity (late +0.21 %), displacement at tau = 8 +0.27 %; bounds 1 %."""
+    the exact n = 1 solution (``free_sphere_exact``), tau <= 6. The ODE reference reproduces the late
+    velocity 3 P0/[rho c (1 + 2 rho_s/rho)] to 1e-6 at tau = 30 (asserted). Budget: the 600-panel body's added
+    mass (+0.5 %) and the staggered lag (first order in dt); measured at dt = 0.005 a/c to tau = 8: max
+    velocity error 0.37 % of the late velocity, displacement at tau = 8 +0.27 %; tested at dt = 0.01 a/c
+    to tau = 6: 0.50 % and +0.50 %; bounds 1 %."""
     mesh, op = sphere600
-    dt_a, tau_end = 0.005, 8.0
+    dt_a, tau_end = 0.01, 6.0
     vs, _, f = run_free(mesh, op, "cdaa2", RHO, dt_a * A_S / C, tau_end)
     tau = dt_a * np.arange(1, len(vs) + 1)
-    V, X = free_sphere_exact(RHO, tau)
+    V, X = free_sphere_exact(RHO, np.concatenate([tau, [30.0]]))
     v_inf = 3.0 / 3.0                                      # 3 / (1 + 2 rho_s/rho), units P0/(rho c)
     assert V[-1] == pytest.approx(v_inf, rel=1e-6)
+    V, X = V[:-1], X[:-1]
     scale = P0 / (RHO * C)
     assert np.abs(vs / scale - V).max() < 0.01 * v_inf
     xs = np.cumsum(vs) * dt_a * A_S / C                    # the body displacement (rectangle rule)

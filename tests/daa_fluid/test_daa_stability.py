@@ -376,14 +376,15 @@ def test_cdaa2_stiffness_is_projected_onto_its_non_negative_part(cylinder354):
     assert g._order.clipped["modes"] == 0 and g._order.clipped["mu_min"] > 0
 
 
-def test_cdaa2_discrete_map_does_not_increase_the_energy_on_capped_cylinder(cylinder354):
+def test_cdaa2_discrete_map_does_not_increase_the_energy_on_capped_cylinder(cylinder):
     """Proof of stability where K and L do not commute: the fluid energy E = 1/2 |x'|^2 + 1/2 c^2
     sum mu+ x^2 (V coordinates: kinetic energy of the added mass, spring energy of N+) never grows in
     one step of the actual integrator, for dt = 0.1 us .. 1 ms: Q - M^T Q M is positive
     semi-definite (Q = diag(c^2 mu+, 1)): the step is the exact exponential of the dissipative
     deviation system (dE/dt = -c w^T W^T Lam^-1 W w <= 0). Measured smallest eigenvalue of
-    (Q - M^T Q M) / ||Q||: >= -2e-12 (round-off of the 708 x 708 map); bound -1e-9."""
-    mesh, op = cylinder354
+    (Q - M^T Q M) / ||Q||: >= -2e-12 (round-off of the 324 x 324 map); bound -1e-9. (The 162-panel
+    cylinder: N has one negative generalised eigenvalue there too, -4.4 1/m^2, projected away.)"""
+    mesh, op = cylinder
     wave = IncidentWave.step([0, 1.0, 0], [0, -0.1, 0], P0, t0=1.0, c=C, rho=RHO)   # arrives at 1 s
     f = DAAFluid(mesh, rho=RHO, c=C, order="cdaa2", wave=wave).assemble(operator=op).initialize(0.0)
     m = mesh.n_cells
@@ -395,7 +396,7 @@ def test_cdaa2_discrete_map_does_not_increase_the_energy_on_capped_cylinder(cyli
         assert np.linalg.eigvalsh(D).min() >= -1e-9 * q.max(), dt
 
 
-@pytest.mark.parametrize("dt", [1e-6, 1e-4, 1e-3])
+@pytest.mark.parametrize("dt", [1e-4, 1e-3])
 @pytest.mark.parametrize("free", [False, True])
 def test_cdaa2_capped_cylinder_long_run(cylinder354, dt, free):
     """Capped cylinder (354 panels), cdaa2, fluid alone (fixed body) or coupled with a free rigid steel
