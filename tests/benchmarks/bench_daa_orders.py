@@ -106,7 +106,8 @@ def stability(panels, dts):
     import sys
     import time
     from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "daa_fluid"))
+    here = Path(__file__).resolve()
+    sys.path[:0] = [str(here.parents[2]), str(here.parents[1] / "daa_fluid")]   # the repository, the suite
     from test_daa_stability import cylinder_run
     from fmus.daa_fluid.bem import added_mass_operator
     from fmus.daa_fluid.daa import DAAFluid
