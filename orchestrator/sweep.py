@@ -354,9 +354,11 @@ def _fmu_mesh(fmu_path):
     return SurfaceMesh.load(folder / "resources" / "mesh.npz"), folder
 
 
-def _daa_settings(spec) -> tuple[str, float]:
+def _daa_settings(spec) -> tuple[str, bool, str]:
+    """(order, operator_cache, operator) of a daa_fluid spec, with the unit's defaults."""
     p = spec.parameters
-    return str(p.get("order", "daa2c")), float(p.get("operator_cache", 1.0))
+    return (str(p.get("order", "daa2")), bool(p.get("operator_cache", True)),
+            str(p.get("operator", "dense")))
 
 
 def prepare_operators(members, paths, *, log=print) -> list[dict]:
@@ -371,10 +373,10 @@ def prepare_operators(members, paths, *, log=print) -> list[dict]:
         spec = m.case.fluid
         if spec.unit != "daa_fluid":
             continue
-        order, use_cache = _daa_settings(spec)
+        order, use_cache, operator = _daa_settings(spec)
         fmu = paths[m.name]["fluid"]
-        if order == "pwa" or use_cache <= 0.5 or fmu in done:
-            continue
+        if order == "pwa" or not use_cache or operator != "dense" or fmu in done:
+            continue       # the fast operator has its own cache, filled by the first member
         done.add(fmu)
         mesh, unz = _fmu_mesh(fmu)
         baked = list(unz.glob("resources/*/daa_fluid/bem.py"))

@@ -58,7 +58,7 @@ def _run(tmp_path, cache, order, params, dt, end):
         return f["time"][:], f["balance/force_fluid"][:, 0], f["probes/vx"][:]
 
 
-@pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2c"])
+@pytest.mark.parametrize("order", ["pwa", "daa1", "daa2", "daa2d"])
 def test_fixed_sphere_force(tmp_path, fmu_cache, order):
     t, F, _ = _run(tmp_path, fmu_cache, order, "{ fixed = true, surface_density = 1.0 }",
                    dt=10e-6, end=4.0 * A / C)

@@ -166,7 +166,7 @@ def test_reference_free_rigid_sphere_closed_forms():
 
 def test_reference_impedances():
     """The exact impedance (ratio recurrence) equals -i h_n(ka)/h_n'(ka) with scipy's spherical_jn/yn;
-    the orders exact at n = 0 (daa1, daa2c, cdaa2) are, and only cdaa2 is also exact at n = 1; daa2 is
+    the orders exact at n = 0 (daa1, daa2d, cdaa2) are, and only cdaa2 is also exact at n = 1; daa2 is
     exact for neither (docs/daa.md §3.2); and the incident expansion's Bessel functions match scipy."""
     from scipy.special import spherical_jn, spherical_yn
     q = 0.2 + 1j * np.linspace(0.0, 30.0, 61)
@@ -176,10 +176,10 @@ def test_reference_impedances():
         hd = spherical_jn(n, ka, derivative=True) - 1j * spherical_yn(n, ka, derivative=True)
         np.testing.assert_allclose(ref.impedance("exact", n, q), -1j * h / hd, rtol=1e-10)
     ex0, ex1 = ref.impedance("exact", 0, q), ref.impedance("exact", 1, q)
-    for order in ("daa1", "daa2c", "cdaa2"):
+    for order in ("daa1", "daa2d", "cdaa2"):
         np.testing.assert_allclose(ref.impedance(order, 0, q), ex0, rtol=1e-13)
     np.testing.assert_allclose(ref.impedance("cdaa2", 1, q), ex1, rtol=1e-13)
-    for order in ("daa1", "daa2", "daa2c"):
+    for order in ("daa1", "daa2", "daa2d"):
         assert np.abs(ref.impedance(order, 1, q) - ex1).max() > 0.01
     assert np.abs(ref.impedance("daa2", 0, q) - ex0).max() > 0.01
     I, Id = ref.incident_coefficients(30, q)
@@ -248,7 +248,7 @@ def test_fixed_rigid_sphere_order_vs_its_modal_solution(sphere384, order):
     """Each order on the fixed rigid BEM sphere within 5 % of its own modal solution at 0/90/180 deg
     (normalised by the reference's max at that angle; the front's crossing of the panel excluded).
     Measured at 384 panels, dt = 2 us, to 3 a/c (%, 0/90/180 deg): pwa 0.0 / 0.04 / -, daa1 1.0 / 1.0 /
-    1.7, daa2 0.5 / 1.9 / 3.2, daa2c 0.5 / 1.8 / 3.0; at 864 panels daa2 0.2 / 1.8 / 2.6 (mesh study:
+    1.7, daa2 0.5 / 1.9 / 3.2, daa2d 0.5 / 1.8 / 3.0; at 864 panels daa2 0.2 / 1.8 / 2.6 (mesh study:
     tests/benchmarks/bench_sphere_exact.py fixed). daa1's own solution has a cusp at the rear pole at
     the arrival: its early-time term -nu/q grows with n, so the modes focus there and the peak deepens
     with N (-0.268 / -0.283 / -0.289 P0 at N = 120 / 240 / 360) while a mesh cannot follow. Its

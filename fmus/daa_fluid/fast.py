@@ -23,7 +23,7 @@ A^-1/2 S A^-1/2 (each mat-vec: one L and one L^T application = two GMRES solves)
 The result (``ReducedOperator``) has the attributes daa.py reads from a bem.BEMResult: ``A`` (N,) m2,
 ``lam`` (K,) m ascending, ``Phi`` (N, K) with Phi^T A Phi = I, ``h_rowsum`` (N,). daa.py then integrates
 the K retained modes exactly, as in the dense case; the complement (modes with lam < lam[0]) carries no
-modal state, so it gets the early-time (plane-wave) limit p = rho c u_s of the daa orders (daa2c: with
+modal state, so it gets the early-time (plane-wave) limit p = rho c u_s of the daa orders (daa2d: with
 its curvature term) and no pressure under vma. docs/bem.md §8 gives the measured error of that truncation.
 """
 from __future__ import annotations

@@ -60,7 +60,7 @@ def in_process_run(end):
     t0 = time.perf_counter()
     mesh = capped_cylinder(1.2, 0.1, 0.024, n_circ=32)
     wave = IncidentWave.plane((1, 0, 0), (-0.7, 0, 0), 1.57e6, 1.715e-4, c=1528.0, rho=1026.0)
-    fluid = DAAFluid(mesh, rho=1026.0, c=1528.0, order="daa2c", wave=wave)
+    fluid = DAAFluid(mesh, rho=1026.0, c=1528.0, order="daa2d", wave=wave)
     fluid.assemble()
     tm["bem_assembly"] = time.perf_counter() - t0
     t1 = time.perf_counter()

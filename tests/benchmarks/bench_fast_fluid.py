@@ -13,7 +13,7 @@ Per size (sphere a = 1, each size in its own process so that ru_maxrss is that s
   eig    reduced_operator(modes=--eig-modes) measured where N <= --eig-max; for K modes estimated as
          (FMM calls per mode, measured at the largest measured size) x K x (time per FMM at this N)
          (assumes ARPACK's mat-vec count grows like K, as it does for a fixed ncv = 2K + 1);
-  step   one daa2 / daa2c communication step on an N x K basis (a random A-orthonormal Phi: the step's
+  step   one daa2 / daa2d communication step on an N x K basis (a random A-orthonormal Phi: the step's
          cost does not depend on the values), median of 20 after 5 warm-up steps, moving wall;
   rss    peak resident set (ru_maxrss) of the process, MB.
 Fitted exponents: slope of log(cost) vs log(N) over the measured sizes.
@@ -77,7 +77,7 @@ def one_size(n_target, K, eps, eig_max, eig_modes, fmm_per_mode):
     del op
     wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], 1e6, 1e-3, c=1500.0, rho=1000.0)
     rng = np.random.default_rng(3)
-    for order in ("daa2", "daa2c"):
+    for order in ("daa2", "daa2d"):
         f = DAAFluid(mesh, rho=1000.0, c=1500.0, order=order, wave=wave).assemble(operator=red).initialize(0.0)
         u = np.zeros((N, 3))
         vs = [1e-2 * rng.normal(size=(N, 3)) for _ in range(4)]
@@ -124,7 +124,7 @@ def study():
 
     print(f"truncation study: {N}-panel sphere, plane step wave P0 = 1 MPa, theta = 0.1 ms + rigid ramp, "
           f"0.8 ms; max |p_s - p_s,dense| / max |p_s,dense| over panels and steps")
-    for order in ("daa2", "daa2c"):
+    for order in ("daa2", "daa2d"):
         ref = run(d, order)
         pk = np.abs(ref).max()
         for K in (50, 100, 200, 400, 800):
@@ -175,11 +175,11 @@ def main():
             f"~{r['eig_s_estimated']:.0f} s for {r['K']} (est.)"
         print(f"N {r['N']:6d} K {r['K']}: near {r['near_s']:.1f} s ({r['near_pairs']} pairs), FMM mat-vec "
               f"{r['fmm_s']:.2f} s, L {r['L_s']:.2f} s ({r['L_fmm']} FMM), eig {eig}, step daa2 "
-              f"{r['step_daa2_ms']:.1f} ms, daa2c {r['step_daa2c_ms']:.1f} ms, RSS {r['rss_mb']:.0f} MB",
+              f"{r['step_daa2_ms']:.1f} ms, daa2d {r['step_daa2d_ms']:.1f} ms, RSS {r['rss_mb']:.0f} MB",
               flush=True)
     if len(rows) >= 2:
         N = np.log([r["N"] for r in rows])
-        for key in ("near_s", "fmm_s", "L_s", "step_daa2_ms", "step_daa2c_ms", "rss_mb"):
+        for key in ("near_s", "fmm_s", "L_s", "step_daa2_ms", "step_daa2d_ms", "rss_mb"):
             slope = np.polyfit(N, np.log([r[key] for r in rows]), 1)[0]
             print(f"fitted exponent of {key}: N^{slope:.2f}")
 

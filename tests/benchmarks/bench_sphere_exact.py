@@ -46,7 +46,7 @@ def fixed():
         mesh = sphere(A, nc)
         op = op_for(mesh)
         for dt in dts:
-            for order in ("pwa", "daa1", "daa2", "daa2c"):
+            for order in ("pwa", "daa1", "daa2", "daa2d"):
                 T, P, ang, shift, sweep = fixed_rigid_run(mesh, op, order, dt, 3 * A / C)
                 r = ref.solve(A, "fixed", order=order, fluid=FLUID, wave=WAVE, t_end=3 * A / C, N=160,
                               angles=ang)
@@ -83,7 +83,7 @@ def drift():
     for nc in (216, 384, 600, 864):
         mesh = sphere(A, nc)
         op = op_for(mesh)
-        for order in ("daa1", "daa2", "daa2c"):
+        for order in ("daa1", "daa2", "daa2d"):
             f = DAAFluid(mesh, rho=RHO, c=C, order=order, wave=wave()).assemble(operator=op).initialize(0.0)
             M = RHO * mesh.signed_volume()
             An = f.areas[:, None] * f.normals

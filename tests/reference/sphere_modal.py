@@ -41,7 +41,7 @@ __all__ = ["ORDERS", "Fluid", "Wave", "RigidBody", "ShellSpec", "impedance", "in
            "shell_frequencies", "membrane_frequencies"]
 
 #: impedances available: the exact one and every DAA order's closed form on the sphere (docs/daa.md §3.2)
-ORDERS = ("exact", "pwa", "vma", "daa1", "daa2", "daa2c", "cdaa2")
+ORDERS = ("exact", "pwa", "vma", "daa1", "daa2", "daa2d", "cdaa2")
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ def impedance(order, n, q):
     exact: -k_n/k_n' by the ratio recurrence R_n = k_{n+1}/k_n = 1/R_{n-1} + (2n+1)/q, R_0 = 1 + 1/q,
     z_n = 1/(R_n - n/q) (forward recurrence of the dominant k_n: stable, no overflow). The orders, with
     nu = n + 1: pwa 1, vma q/nu, daa1 q/(q+nu), daa2 q(q+nu)/(q^2+nu q+nu^2),
-    daa2c q(q+nu)/(q^2+(nu+1)q+nu^2), cdaa2 (the curvature-corrected DAA2 of the literature)
+    daa2d q(q+nu)/(q^2+(nu+1)q+nu^2), cdaa2 (the curvature-corrected DAA2 of the literature)
     (q^2+nq)/(q^2+(n+1)q+n(n+1))."""
     q = np.asarray(q, complex)
     nu = n + 1
@@ -99,7 +99,7 @@ def impedance(order, n, q):
         return q / (q + nu)
     if order == "daa2":
         return q * (q + nu) / (q * q + nu * q + nu * nu)
-    if order == "daa2c":
+    if order == "daa2d":
         return q * (q + nu) / (q * q + (nu + 1) * q + nu * nu)
     if order == "cdaa2":
         return (q * q + n * q) / (q * q + (n + 1) * q + n * (n + 1))
