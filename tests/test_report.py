@@ -36,7 +36,7 @@ RHO = 1026.0
 
 def _bem_added_mass(mesh):
     res = added_mass_operator(mesh)
-    return rigid_added_mass(res.S, mesh.cell_centroids(), mesh.cell_normals(), mesh.cell_areas(),
+    return rigid_added_mass(res, mesh.cell_centroids(), mesh.cell_normals(), mesh.cell_areas(),
                             RHO)
 
 

@@ -247,13 +247,15 @@ def rigid_modes(xc, nc, area):
     return np.hstack([nc, np.cross(np.asarray(xc, float) - xo, nc)]), xo
 
 
-def rigid_added_mass(S, xc, nc, area, rho):
+def rigid_added_mass(op, xc, nc, area, rho):
     """The 6 x 6 rigid-body added mass of the wet surface, M = rho N^T S N (docs/bem.md §7):
     N = :func:`rigid_modes` (translations in m, rotations in rad about the area centroid),
-    S = 1/2 (A L + (A L)^T) (m3) of :class:`BEMResult`. Blocks [[tt, tr], [tr^T, rr]] in kg,
-    kg m, kg m2; symmetric positive semi-definite. Returns (M (6, 6), origin (3,))."""
+    S = A Phi Lam Phi^T A (m3) from the A-orthonormal eigenpairs of ``op`` (a :class:`BEMResult`,
+    exact; or fast.py's reduced operator: the kept modes' part). Blocks [[tt, tr], [tr^T, rr]] in
+    kg, kg m, kg m2; symmetric positive semi-definite. Returns (M (6, 6), origin (3,))."""
     N, xo = rigid_modes(xc, nc, area)
-    M = rho * (N.T @ (S @ N))
+    B = op.Phi.T @ (np.asarray(area, float)[:, None] * N)             # (K, 6) modal coordinates
+    M = rho * (B.T @ (op.lam[:, None] * B))
     return 0.5 * (M + M.T), xo
 
 

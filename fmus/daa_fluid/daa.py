@@ -188,6 +188,15 @@ class DAAFluid:
             self._bem = added_mass_operator(self.mesh)
         return self.rho * self._bem.S
 
+    def rigid_added_mass(self):
+        """``bem.rigid_added_mass`` of this fluid's operator: the 6 x 6 rigid-body added mass
+        (kg, kg m, kg m2; rotations about the wet surface's area centroid) and that origin (3,)."""
+        from .bem import rigid_added_mass
+        self.assemble()
+        if self._bem is None:
+            self._bem = added_mass_operator(self.mesh)
+        return rigid_added_mass(self._bem, self.centroids, self.normals, self.areas, self.rho)
+
     @property
     def eigenvalues(self):
         """Eigenvalues of the A-weighted symmetric L_s [m], ascending (a copy)."""

@@ -22,7 +22,6 @@ _params = import_module(_pkg + ".slave.params")
 _daa = import_module(_pkg + ".daa_fluid.daa")
 _fast = import_module(_pkg + ".daa_fluid.fast")
 _incident = import_module(_pkg + ".wave.incident")
-_bem = import_module(_pkg + ".daa_fluid.bem")
 IncidentWave = _incident.IncidentWave
 Param = _params.Param
 
@@ -125,9 +124,8 @@ class DAAFluidSlave(_base.UnitSlave):
         fluid.initialize(0.0 if self._t0 is None else self._t0)
         # diagnostics (contract 1.4): NaN for pwa, which assembles no boundary-element operator
         M = np.full((6, 6), np.nan)
-        if fluid.order != "pwa":   # M_f = rho S already holds rho
-            M = _bem.rigid_added_mass(fluid.added_mass_matrix, fluid.centroids, fluid.normals,
-                                      fluid.areas, 1.0)[0]
+        if fluid.order != "pwa":
+            M = fluid.rigid_added_mass()[0]
         self.fields["added_mass_tt"][...] = M[:3, :3]
         self.fields["added_mass_tr"][...] = M[:3, 3:]
         self.fields["added_mass_rr"][...] = M[3:, 3:]
