@@ -206,7 +206,7 @@ def test_fixed_body_receives_no_net_impulse(order):
     / midpoint samples of the incident field it was 1.2e-3 (0.12 N s, the residual momentum that
     made the shipped transverse cylinder drift, tests/benchmarks/bench_drift.py)."""
     from fmus.daa_fluid.daa import DAAFluid
-    from fmus.daa_fluid.incident import IncidentWave
+    from fmus.wave.incident import IncidentWave
 
     mesh = capped_cylinder(1.2, 0.1, 0.05)          # 354 panels, wave across the axis
     A, nz = mesh.cell_areas(), mesh.cell_normals()[:, 2]

@@ -29,7 +29,7 @@ import sphere_modal as ref  # noqa: E402
 
 from fmus.daa_fluid.bem import added_mass_operator  # noqa: E402
 from fmus.daa_fluid.daa import ORDERS as UNIT_ORDERS, DAAFluid  # noqa: E402
-from fmus.daa_fluid.incident import IncidentWave  # noqa: E402
+from fmus.wave.incident import IncidentWave  # noqa: E402
 from fmus.geometry.generators import sphere  # noqa: E402
 
 RHO, C, P0, THETA = 1000.0, 1500.0, 1.0e6, 1.0e-4

@@ -111,7 +111,7 @@ def stability(panels, dts):
     from test_daa_stability import cylinder_run
     from fmus.daa_fluid.bem import added_mass_operator
     from fmus.daa_fluid.daa import DAAFluid
-    from fmus.daa_fluid.incident import IncidentWave
+    from fmus.wave.incident import IncidentWave
     from fmus.geometry.generators import capped_cylinder
     for n in panels:
         mesh = capped_cylinder(1.2, 0.1, 0.024, n_circ=32) if n > 1000 else capped_cylinder(1.2, 0.1, 0.05)

@@ -40,7 +40,7 @@ def _rss_mb():
 def one_size(n_target, K, eps, eig_max, eig_modes, fmm_per_mode):
     from fmus.daa_fluid import fast
     from fmus.daa_fluid.daa import DAAFluid
-    from fmus.daa_fluid.incident import IncidentWave
+    from fmus.wave.incident import IncidentWave
     from fmus.geometry.generators import sphere
 
     mesh = sphere(1.0, n_target, kind="quad")
@@ -96,7 +96,7 @@ def study():
     """FMM precision study (216 panels, K = 16) and truncation error vs K (dense, ~1000 panels)."""
     from fmus.daa_fluid import bem, fast
     from fmus.daa_fluid.daa import DAAFluid
-    from fmus.daa_fluid.incident import IncidentWave
+    from fmus.wave.incident import IncidentWave
     from fmus.geometry.generators import sphere
 
     m = sphere(1.0, 216, kind="quad")

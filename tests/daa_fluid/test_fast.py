@@ -10,7 +10,7 @@ import pytest
 
 from fmus.daa_fluid import bem, fast
 from fmus.daa_fluid.daa import DAAFluid
-from fmus.daa_fluid.incident import IncidentWave
+from fmus.wave.incident import IncidentWave
 from fmus.geometry.generators import sphere
 
 EPS = 1e-5
