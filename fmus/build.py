@@ -47,7 +47,7 @@ UNITS = {
                           ("daa_fluid", "geometry"),
                           "boundary-element DAA fluid (PWA, VMA, DAA1, DAA2, DAA2c)"),
     "sph_shell": UnitKind("sph_shell", "structure", "sph_shell/slave.py",
-                          ("sph_shell", "geometry"),
+                          ("sph_shell", "meshless", "geometry"),
                           "SPH Mindlin-Reissner shell (total Lagrangian, elastic/elastoplastic)"),
 }
 

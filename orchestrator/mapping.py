@@ -63,12 +63,14 @@ Theory and examples: docs/mapping.md.
 
 from __future__ import annotations
 
-import itertools
 import warnings
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
+
+from fmus.meshless import (accepted_pairs, ball_pairs, enlarge_and_retry, linear_shape_functions,
+                           tangent_coordinates, tangent_frames, wendland_c2)
 
 __all__ = [
     "local_spacing",
@@ -132,19 +134,6 @@ def _areas(name, a, count):
 # --------------------------------------------------------------------------------------------------
 # geometry helpers
 # --------------------------------------------------------------------------------------------------
-def tangent_frames(normals):
-    """Orthonormal tangents (t1, t2), each (n, 3), with t1 x t2 = n, for unit normals n (n, 3)."""
-    n = np.asarray(normals, dtype=float)
-    helper = np.zeros_like(n)
-    use_x = np.abs(n[:, 0]) < 0.9
-    helper[use_x, 0] = 1.0
-    helper[~use_x, 1] = 1.0
-    t1 = helper - np.sum(helper * n, axis=1)[:, None] * n
-    t1 /= np.linalg.norm(t1, axis=1)[:, None]
-    t2 = np.cross(n, t1)
-    return t1, t2
-
-
 def local_spacing(points, k=6, *, normals=None, normal_cos_min=0.5):
     """Characteristic spacing (m) per point: mean distance to its ``k`` nearest other points.
 
@@ -184,30 +173,15 @@ def local_spacing(points, k=6, *, normals=None, normal_cos_min=0.5):
     return out
 
 
-def _wendland_c2(q):
-    """Wendland C2 kernel shape (1 - q)^4 (4 q + 1) for q < 1, else 0 (w(0) = 1)."""
-    q = np.minimum(q, 1.0)
-    return (1.0 - q) ** 4 * (4.0 * q + 1.0)
-
-
-def _flatten_ball(lists):
-    """Object array of index lists -> (row, col) flat int arrays."""
-    lens = np.fromiter(map(len, lists), dtype=np.intp, count=len(lists))
-    cols = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.intp, count=int(lens.sum()))
-    rows = np.repeat(np.arange(len(lists), dtype=np.intp), lens)
-    return rows, cols
-
-
 # --------------------------------------------------------------------------------------------------
 # the MLS matrix
 # --------------------------------------------------------------------------------------------------
 def _pass(tree, src_x, src_n, tx, tn, t1, t2, radius, cos_min, max_offset):
     """One vectorized neighbour pass for targets (tx, tn) with radii ``radius``.
 
-    Returns (rows, cols, w, xi, eta) of admissible pairs with w > 0 (xi, eta scaled by r).
+    Returns (rows, cols, w, xi) of admissible pairs with w > 0 (xi (k, 2) scaled by r).
     """
-    lists = tree.query_ball_point(tx, radius, return_sorted=False)
-    rows, cols = _flatten_ball(lists)
+    rows, cols = ball_pairs(tree, tx, radius)
     dx = src_x[cols] - tx[rows]
     r = radius[rows]
     zeta = np.einsum("ij,ij->i", dx, tn[rows])
@@ -215,44 +189,8 @@ def _pass(tree, src_x, src_n, tx, tn, t1, t2, radius, cos_min, max_offset):
     q = np.sqrt(np.einsum("ij,ij->i", dx, dx)) / r
     keep = (cosn >= cos_min) & (np.abs(zeta) <= max_offset * r) & (q < 1.0)
     rows, cols, dx, r, q = rows[keep], cols[keep], dx[keep], r[keep], q[keep]
-    w = _wendland_c2(q)
-    xi = np.einsum("ij,ij->i", dx, t1[rows]) / r
-    eta = np.einsum("ij,ij->i", dx, t2[rows]) / r
-    return rows, cols, w, xi, eta
-
-
-def _linear_solve(rows, w, xi, eta, m, max_cond):
-    """Batched MLS solve for m targets: returns coef (m, 3) = A^-1 e_1 (zero where cond > max_cond
-    or fewer than 3 neighbours), count (m,) of neighbours and cond (m,) of the normalized A."""
-    def s(v):
-        return np.bincount(rows, weights=v, minlength=m)
-
-    count = np.bincount(rows, minlength=m)
-    a00 = s(w)
-    a01 = s(w * xi)
-    a02 = s(w * eta)
-    a11 = s(w * xi * xi)
-    a12 = s(w * xi * eta)
-    a22 = s(w * eta * eta)
-    A = np.empty((m, 3, 3))
-    A[:, 0, 0] = a00
-    A[:, 0, 1] = A[:, 1, 0] = a01
-    A[:, 0, 2] = A[:, 2, 0] = a02
-    A[:, 1, 1] = a11
-    A[:, 1, 2] = A[:, 2, 1] = a12
-    A[:, 2, 2] = a22
-    scale = np.where(a00 > 0.0, a00, 1.0)
-    A /= scale[:, None, None]
-    ev = np.linalg.eigvalsh(A)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cond = np.where(ev[:, 0] > 0.0, ev[:, 2] / ev[:, 0], np.inf)
-    good = (cond <= max_cond) & (count >= 3)
-    coef = np.zeros((m, 3))
-    if np.any(good):
-        rhs = np.zeros((int(good.sum()), 3, 1))
-        rhs[:, 0, 0] = 1.0
-        coef[good] = np.linalg.solve(A[good], rhs)[:, :, 0] / scale[good, None]
-    return coef, count, cond
+    xi = tangent_coordinates(dx, t1[rows], t2[rows]) / r[:, None]
+    return rows, cols, wendland_c2(q), xi
 
 
 def mls_matrix(src_x, src_n, dst_x, dst_n, *, support=1.5, src_spacing=None, dst_spacing=None,
@@ -316,35 +254,23 @@ def mls_matrix(src_x, src_n, dst_x, dst_n, *, support=1.5, src_spacing=None, dst
     if dst_spacing is not None:
         radius = np.maximum(radius, support * hd)
 
-    level = np.full(nd, LEVEL_LINEAR, dtype=np.intp)
+    def fit(idx, r):
+        rows, cols, w, xi = _pass(tree, src_x, src_n, dst_x[idx], dst_n[idx], t1[idx], t2[idx], r,
+                                  cos_min, max_normal_offset)
+        sf = linear_shape_functions(rows, idx.size, xi, w, max_cond=max_cond)
+        leb = np.bincount(rows, weights=np.abs(sf["phi"]), minlength=idx.size)
+        ok = sf["ok"] & (sf["count"] >= min_neighbours) & (leb <= max_lebesgue)
+        return ok, (rows, cols, sf["phi"], w, sf["count"], sf["cond"])
+
+    passes, radius, level = enlarge_and_retry(fit, radius, grow=1.5, n_grow=n_enlarge)
     n_nb = np.zeros(nd, dtype=np.intp)
     cond_t = np.full(nd, np.inf)
-    parts = []  # (global target rows, cols, values)
-    todo = np.arange(nd)
-    shepard = None
-    for attempt in range(n_enlarge + 1):
-        r_t = radius[todo]
-        rows, cols, w, xi, eta = _pass(tree, src_x, src_n, dst_x[todo], dst_n[todo], t1[todo],
-                                       t2[todo], r_t, cos_min, max_normal_offset)
-        coef, count, cond = _linear_solve(rows, w, xi, eta, todo.size, max_cond)
-        phi = w * (coef[rows, 0] + coef[rows, 1] * xi + coef[rows, 2] * eta)
-        leb = np.bincount(rows, weights=np.abs(phi), minlength=todo.size)
-        ok = (count >= min_neighbours) & (cond <= max_cond) & (leb <= max_lebesgue)
-        sel = ok[rows]
-        parts.append((todo[rows[sel]], cols[sel], phi[sel]))
-        level[todo[ok]] = attempt
-        n_nb[todo] = count
-        cond_t[todo] = cond
-        if attempt == n_enlarge:
-            shepard = (todo, rows, cols, w, ok)
-            break
-        todo = todo[~ok]
-        if todo.size == 0:
-            break
-        radius[todo] *= 1.5
-
-    if shepard is not None:
-        tg, rows, cols, w, ok = shepard
+    for idx, _, (*_, count, cond) in passes:
+        n_nb[idx] = count
+        cond_t[idx] = cond
+    parts = [accepted_pairs([(idx, ok, data[:3]) for idx, ok, data in passes])]
+    if np.any(level < 0):                 # the fallbacks, from the last pass's neighbours
+        tg, ok, (rows, cols, _, w, _, _) = passes[-1]
         bad = ~ok
         sel = bad[rows]
         wsum = np.bincount(rows[sel], weights=w[sel], minlength=tg.size)
@@ -404,12 +330,12 @@ def _near_spacing(tree, src_x, src_n, h, dst_x, dst_n, d_near, cos_min):
     averaged with the weights w(d_j / (2 d_near)) (module docstring); a source coincident with
     the target (d_near = 0) gives its own spacing."""
     nd = dst_x.shape[0]
-    rows, cols = _flatten_ball(tree.query_ball_point(dst_x, 2.0 * d_near, return_sorted=False))
+    rows, cols = ball_pairs(tree, dst_x, 2.0 * d_near)
     ok = np.einsum("ij,ij->i", src_n[cols], dst_n[rows]) >= cos_min
     rows, cols = rows[ok], cols[ok]
     d = np.linalg.norm(src_x[cols] - dst_x[rows], axis=1)
     scale = 2.0 * d_near[rows]
-    w = np.where(scale > 0.0, _wendland_c2(d / np.where(scale > 0.0, scale, 1.0)),
+    w = np.where(scale > 0.0, wendland_c2(d / np.where(scale > 0.0, scale, 1.0)),
                  (d == 0.0).astype(float))
     wsum = np.bincount(rows, weights=w, minlength=nd)
     return np.bincount(rows, weights=w * h[cols], minlength=nd) / wsum

@@ -1,97 +1,21 @@
-"""Moving-least-squares (MLS) shape functions in the local tangent plane of evaluation points.
+"""Moving-least-squares (MLS) shape functions of the shell in the local tangent plane of its
+stress points (the meshless core: fmus/meshless).
 
-Linear, shifted and scaled basis p(xi) = [1, xi1/R, xi2/R], cubic B-spline weight of support
-radius R (m), consistent (full) derivatives.  Everything is evaluated once, in the reference
-configuration (total Lagrangian), and returned as constant scipy.sparse operators.
+Linear, shifted and scaled basis p(xi) = [1, xi1/R, xi2/R], cubic B-spline weight of the in-plane
+distance |xi| / R (R the support radius, m), consistent (full) derivatives. Everything is
+evaluated once, in the reference configuration (total Lagrangian), and returned as constant
+scipy.sparse operators.
 """
 import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from ..meshless import (accepted_pairs, ball_pairs, cubic_spline, enlarge_and_retry,
+                        linear_shape_functions, tangent_coordinates, tangent_frames)
+
 
 class MLSError(ValueError):
     """MLS set-up failed (too few or collinear neighbours); the message names the points."""
-
-
-def cubic_spline(q):
-    """Cubic B-spline weight w(q) (w(0)=1, w(1)=0) and dw/dq, for q = r/R >= 0."""
-    q = np.asarray(q, dtype=float)
-    inner = q <= 0.5
-    w = np.where(inner, 1.0 - 6.0 * q**2 + 6.0 * q**3, 2.0 * (1.0 - q) ** 3)
-    dw = np.where(inner, -12.0 * q + 18.0 * q**2, -6.0 * (1.0 - q) ** 2)
-    out = q >= 1.0
-    w[out] = 0.0
-    dw[out] = 0.0
-    return w, dw
-
-
-def tangent_frames(normals):
-    """Orthonormal tangents (e1, e2), each (k, 3), with e1 x e2 = n for unit normals n (k, 3).
-
-    e1 is the projection of the global axis least aligned with n (robust for any n)."""
-    n = np.asarray(normals, dtype=float)
-    axis = np.argmin(np.abs(n), axis=1)
-    r = np.zeros_like(n)
-    r[np.arange(len(n)), axis] = 1.0
-    e1 = r - np.sum(r * n, axis=1)[:, None] * n
-    e1 /= np.linalg.norm(e1, axis=1)[:, None]
-    e2 = np.cross(n, e1)
-    return e1, e2
-
-
-def _pairs(tree, points, radius):
-    """Flat (row, col) arrays of all particles within `radius` (k,) of each point."""
-    lists = tree.query_ball_point(points, radius)
-    lens = np.fromiter((len(l) for l in lists), dtype=np.int64, count=len(lists))
-    rows = np.repeat(np.arange(len(points)), lens)
-    cols = np.concatenate([np.asarray(l, dtype=np.int64) for l in lists]) if len(rows) else \
-        np.zeros(0, dtype=np.int64)
-    return rows, cols
-
-
-def _shape_functions(particles, points, e1, e2, radius, rows, cols):
-    """N, dN/dxi1, dN/dxi2 per (row, col) pair, and cond(A) per point."""
-    k = len(points)
-    dX = particles[cols] - points[rows]
-    R = radius[rows]
-    xi1 = np.einsum("ij,ij->i", dX, e1[rows])
-    xi2 = np.einsum("ij,ij->i", dX, e2[rows])
-    rho = np.sqrt(xi1**2 + xi2**2)
-    q = rho / R
-    w, dwq = cubic_spline(q)
-    safe = np.where(rho > 0.0, rho, 1.0)
-    # d w / d xi_alpha at the evaluation point (xi_a = X_a - X_s, so d/dxi_s = -d/dxi_a)
-    dw1 = np.where(rho > 0.0, -dwq * xi1 / (safe * R), 0.0)
-    dw2 = np.where(rho > 0.0, -dwq * xi2 / (safe * R), 0.0)
-    p = np.stack([np.ones_like(xi1), xi1 / R, xi2 / R], axis=1)
-    pp = p[:, :, None] * p[:, None, :]
-
-    def rowsum(vals):
-        flat = vals.reshape(len(vals), -1)
-        out = np.empty((k, flat.shape[1]))
-        for j in range(flat.shape[1]):
-            out[:, j] = np.bincount(rows, weights=flat[:, j], minlength=k)
-        return out.reshape((k,) + vals.shape[1:])
-
-    A = rowsum(w[:, None, None] * pp)
-    A1 = rowsum(dw1[:, None, None] * pp)
-    A2 = rowsum(dw2[:, None, None] * pp)
-    with np.errstate(all="ignore"):
-        cond = np.linalg.cond(A)
-    cond = np.where(np.isfinite(cond), cond, np.inf)
-    good = cond < 1e12
-    Asafe = np.where(good[:, None, None], A, np.eye(3))
-    Ainv = np.linalg.inv(Asafe)
-    c0 = Ainv[:, 0, :]                                   # A^-1 p(0)
-    b1 = np.einsum("kij,kjl,kl->ki", Ainv, A1, c0)       # A^-1 A_,1 A^-1 p(0)
-    b2 = np.einsum("kij,kjl,kl->ki", Ainv, A2, c0)
-    c0r = np.einsum("ij,ij->i", c0[rows], p)
-    N = c0r * w
-    G1 = (np.einsum("ij,ij->i", Ainv[rows, 1, :], p) / R - np.einsum("ij,ij->i", b1[rows], p)) * w \
-        + c0r * dw1
-    G2 = (np.einsum("ij,ij->i", Ainv[rows, 2, :], p) / R - np.einsum("ij,ij->i", b2[rows], p)) * w \
-        + c0r * dw2
-    return N, G1, G2, cond, xi1, xi2
 
 
 def mls_operators(particles, points, normals, radius, *, min_neighbours=6, max_cond=1e6,
@@ -100,9 +24,10 @@ def mls_operators(particles, points, normals, radius, *, min_neighbours=6, max_c
 
     particles (n, 3) m; points (k, 3) m; normals (k, 3) unit normals of the evaluation points
     (the tangent plane where the MLS lives); radius (k,) support radius R, m (locally enlarged by
-    `grow` where fewer than `min_neighbours` particles or cond(A) > max_cond).
-    Returns dict: N, G1, G2 (k, n) CSR — value and derivatives d/dxi_alpha along the tangents
-    e1, e2 (also returned) — the final radius (k,), and the pair arrays (rows, cols, xi1, xi2).
+    `grow` where fewer than `min_neighbours` particles or cond(A) > max_cond, at most `max_grow`
+    times). Returns dict: N, G1, G2 (k, n) CSR — value and derivatives d/dxi_alpha along the
+    tangents e1, e2 (meshless.tangent_frames of the normals, also returned) — the final radius
+    (k,), and the pair arrays (rows, cols, xi1, xi2 in m, Nv, G1v, G2v), sorted by (row, col).
     """
     X = np.asarray(particles, dtype=float)
     P = np.asarray(points, dtype=float)
@@ -115,25 +40,28 @@ def mls_operators(particles, points, normals, radius, *, min_neighbours=6, max_c
         raise MLSError("radius: expected positive support radii")
     e1, e2 = tangent_frames(normals)
     tree = cKDTree(X)
-    todo = np.arange(len(P))
-    res = {}
-    for it in range(max_grow + 1):
-        rows, cols = _pairs(tree, P[todo], R[todo])
-        N, G1, G2, cond, xi1, xi2 = _shape_functions(X, P[todo], e1[todo], e2[todo], R[todo],
-                                                     rows, cols)
-        count = np.bincount(rows, minlength=len(todo))
-        bad = (count < min_neighbours) | ~(cond < max_cond)
-        keep = ~bad[rows]
-        res[it] = (todo[rows[keep]], cols[keep], N[keep], G1[keep], G2[keep], xi1[keep], xi2[keep])
-        if not np.any(bad):
-            break
-        todo = todo[bad]
-        R[todo] *= grow
-    else:
-        raise MLSError(f"MLS: {len(todo)} evaluation points (e.g. index {todo[0]}) have too few "
-                       f"non-collinear neighbours even after enlarging the support")
-    parts = [np.concatenate([res[i][j] for i in res]) for j in range(7)]
-    rows, cols, N, G1, G2, xi1, xi2 = parts
+
+    def fit(idx, r):
+        rows, cols = ball_pairs(tree, P[idx], r)
+        t = idx[rows]
+        xi = tangent_coordinates(X[cols] - P[t], e1[t], e2[t])
+        Rp = r[rows]
+        rho = np.sqrt(xi[:, 0] ** 2 + xi[:, 1] ** 2)
+        w, dwq = cubic_spline(rho / Rp)
+        # d w / d xi_alpha at the evaluation point (xi = X_a - X_s, so d/dX_s = -d/dxi)
+        safe = np.where(rho > 0.0, rho, 1.0)
+        dw = np.where((rho > 0.0)[:, None], -dwq[:, None] * xi / (safe * Rp)[:, None], 0.0)
+        sf = linear_shape_functions(rows, idx.size, xi / Rp[:, None], w, dw=dw, radius=Rp,
+                                    max_cond=max_cond)
+        ok = sf["ok"] & (sf["count"] >= min_neighbours)
+        return ok, (rows, cols, sf["phi"], sf["dphi"][:, 0], sf["dphi"][:, 1], xi[:, 0], xi[:, 1])
+
+    passes, R, level = enlarge_and_retry(fit, R, grow=grow, n_grow=max_grow)
+    failed = np.flatnonzero(level < 0)
+    if failed.size:
+        raise MLSError(f"MLS: {failed.size} evaluation points (e.g. index {failed[0]}) have too "
+                       f"few non-collinear neighbours even after enlarging the support")
+    rows, cols, N, G1, G2, xi1, xi2 = accepted_pairs(passes)
     order = np.lexsort((cols, rows))
     rows, cols, N, G1, G2, xi1, xi2 = (a[order] for a in (rows, cols, N, G1, G2, xi1, xi2))
     shape = (len(P), len(X))

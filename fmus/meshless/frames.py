@@ -1,0 +1,55 @@
+"""Tangent frames of unit normals: one rule for the whole code.
+
+For a unit normal n, (t1, t2, n) is the right-handed orthonormal frame obtained by the shortest
+rotation that carries the fixed reference frame (U, V, W) to (., ., n) — Frisvad's construction
+(J. Graph. Tools 16, 2012; the same formula as Duff et al., "Building an orthonormal basis,
+revisited", JCGT 6, 2017, without their sign switch). With x = n.U, y = n.V, z = n.W and
+a = 1 / (1 + z):
+
+    t1 = (1 - a x^2) U - a x y V - x W,        t2 = -a x y U + (1 - a y^2) V - y W.
+
+The frame is a smooth function of n everywhere except at the single direction n = POLE = -W,
+where it is singular (no tangent frame field on the sphere is continuous everywhere: hairy-ball
+theorem). There is no branch, so no tie: a last-bit change of n moves the frame by round-off times
+~2 / |n - POLE|. Duff et al.'s copysign(1, n_z) switch moves the discontinuity to the whole plane
+n_z = 0 (a frame jump between n_z = +0 and -0, e.g. along two generators of a cylinder whose axis
+is x or y); the global-axis rules it replaces (argmin |n_k|, or x unless |n_x| >= 0.9) jump where
+the chosen axis changes and tie at the poles of a cap. POLE is a generic direction on none of the
+symmetry planes of the mesh generators (x, y, z = 0, |x| = |y|, ...): at least 16.8 degrees from
+every coordinate plane, 32 degrees from the nearest axis.
+"""
+import numpy as np
+
+# reference frame (U, V, W), right-handed and orthonormal to round-off; W = -POLE with
+# POLE = -(0.29, 0.53, 0.80) / |.|, U = the x axis projected normal to W, V = W x U
+_U = np.array([0.9572452183010365, -0.1597660875804857, -0.24115635861205392])
+_V = np.array([0.0, 0.8336499923211392, -0.5522931199127548])
+_W = np.array([0.2892777074712135, 0.5286799481370454, 0.7980074688861064])
+#: the one normal direction at which the frame is singular
+POLE = -_W
+
+
+def tangent_frames(normals):
+    """Orthonormal tangents (t1, t2), each (k, 3), with t1 x t2 = n, for unit normals n (k, 3)
+    (global frame; normalized here). Rule and continuity: module docstring. The singular
+    direction n = POLE itself (1 + n.W = 0) gets (U, -V)."""
+    n = np.asarray(normals, dtype=float).reshape(-1, 3)
+    n = n / np.linalg.norm(n, axis=1)[:, None]
+    x, y, z = n @ _U, n @ _V, n @ _W
+    den = 1.0 + z
+    sing = ~(den > 0.0)
+    a = 1.0 / np.where(sing, 1.0, den)
+    b = -a * x * y
+    t1 = (1.0 - a * x * x)[:, None] * _U + b[:, None] * _V - x[:, None] * _W
+    # re-orthogonalize to round-off (a grows as n approaches POLE) and close the frame
+    t1 -= np.einsum("ij,ij->i", t1, n)[:, None] * n
+    t1[sing] = _U
+    t1 /= np.linalg.norm(t1, axis=1)[:, None]
+    t2 = np.cross(n, t1)
+    return t1, t2
+
+
+def tangent_coordinates(d, t1, t2):
+    """(k, 2) components (d.t1, d.t2) of offsets d (k, 3) along the tangents t1, t2 (k, 3);
+    same units as d."""
+    return np.stack([np.einsum("ij,ij->i", d, t1), np.einsum("ij,ij->i", d, t2)], axis=1)
