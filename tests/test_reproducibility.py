@@ -74,26 +74,55 @@ def test_equidistant_sources_of_different_spacing_give_one_radius():
 
 @pytest.mark.parametrize("name", ["capped cylinder 0.05", "sphere"])
 def test_shell_mls_operators_are_continuous_in_round_off(name):
-    """The shell's stress-point MLS: values N, and the frame-invariant gradient magnitude
-    sqrt(G1^2 + G2^2) (the tangent frames of normals with two equal smallest components, such as
-    the cap poles, may turn by 90 degrees with the last bit; the shell's strains are tensors in
-    that frame and the isotropic section laws do not see the turn)."""
+    """The shell's stress-point MLS: values N and the derivatives G1, G2 along the tangent
+    frames (fmus.meshless.tangent_frames has no ties, so not even the cap poles' frames turn)."""
     from fmus.sph_shell.discretization import stress_points
     from fmus.sph_shell.mls import mls_operators
 
     def ops(m):
-        sp_ = stress_points(m.points, m.cells, "two_per_cell")
+        sp_ = stress_points(m, "two_per_cell")
         o = mls_operators(m.points, sp_["x"], sp_["normal"], 2.0 * sp_["spacing"])
-        g = np.sqrt(o["G1"].multiply(o["G1"]) + o["G2"].multiply(o["G2"]))
-        return o["N"], g, o["radius"]
+        return o["N"], o["G1"], o["G2"], o["radius"]
 
     mesh = MESHES[name]()
-    N0, g0, r0 = ops(mesh)
+    N0, g10, g20, r0 = ops(mesh)
     for seed in (1, 2):
-        N1, g1, r1 = ops(_perturbed(mesh, seed))
+        N1, g11, g21, r1 = ops(_perturbed(mesh, seed))
         assert abs(N1 - N0).max() <= TOL
-        assert abs(g1 - g0).max() <= TOL * abs(g0).max()
+        for a, b in ((g10, g11), (g20, g21)):
+            assert abs(a - b).max() <= TOL * abs(a).max()
         np.testing.assert_allclose(r1, r0, rtol=TOL)
+
+
+def _frame_jump(frames, normals, seed):
+    """Largest change of the frames of unit normals (k, 3) under a 2e-16 relative perturbation."""
+    rng = np.random.default_rng(seed)
+    moved = normals * (1.0 + 2e-16 * rng.standard_normal(normals.shape))
+    return max(np.abs(a - b).max() for a, b in zip(frames(normals), frames(moved)))
+
+
+@pytest.mark.parametrize("name", sorted(MESHES))
+def test_tangent_frames_are_continuous_in_round_off(name):
+    """The one frame rule (fmus.meshless.tangent_frames) on the node and cell normals of every
+    mesh above: no frame moves beyond round-off (measured <= 8.5e-14, on the sphere, whose nearest
+    normal is 0.051 from POLE: the sensitivity grows like 1 / |n - POLE|). The former shell rule (e1 from the
+    global axis of smallest |n_k|) fails the same check by O(1) at the cap poles, n = (+-1, 0, 0)
+    with the tie |n_y| = |n_z| = 0, which shows the check can fail."""
+    from fmus.meshless import POLE, tangent_frames
+
+    def argmin_rule(n):
+        r = np.eye(3)[np.argmin(np.abs(n), axis=1)]
+        e1 = r - np.sum(r * n, axis=1)[:, None] * n
+        e1 /= np.linalg.norm(e1, axis=1)[:, None]
+        return e1, np.cross(n, e1)
+
+    mesh = MESHES[name]()
+    normals = np.concatenate([mesh.node_normals(), mesh.cell_normals()])
+    assert np.linalg.norm(normals - POLE, axis=1).min() > 0.01
+    for seed in (1, 2):
+        assert _frame_jump(tangent_frames, normals, seed) <= TOL
+    if name.startswith("capped"):
+        assert max(_frame_jump(argmin_rule, normals, s) for s in (1, 2, 3)) > 0.5
 
 
 @pytest.mark.parametrize("name", ["capped cylinder 0.05", "sphere"])

@@ -62,16 +62,14 @@ def triangle_rule(level: int):
 
 
 def panel_geometry(mesh):
-    """Per-cell arrays: centroid (m,3), area (m,), unit normal (m,3), diameter (m,) and the two
-    triangles' vertices (m,2,3,3) and area vectors (m,2,3)."""
-    p = mesh.points
-    c = mesh.cells
-    v = p[c]                                             # (m, 4, 3)
+    """Per-cell arrays of a SurfaceMesh: centroid (m,3), area (m,), unit normal (m,3), diameter
+    (m,) and the two triangles' vertices (m,2,3,3) and area vectors (m,2,3) (all but the diameter
+    and the vertices are the mesh's own)."""
+    v = mesh.points[mesh.cells]                          # (m, 4, 3)
     tri = np.stack([v[:, [0, 1, 2]], v[:, [0, 2, 3]]], axis=1)   # (m, 2, 3, 3)
-    av = 0.5 * np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])  # (m, 2, 3)
     diam = np.max(np.linalg.norm(v[:, :, None, :] - v[:, None, :, :], axis=-1), axis=(1, 2))
     return {"x": mesh.cell_centroids(), "A": mesh.cell_areas(), "n": mesh.cell_normals(),
-            "diam": diam, "tri": tri, "area_vec": av, "vertices": v}
+            "diam": diam, "tri": tri, "area_vec": mesh.triangle_area_vectors(), "vertices": v}
 
 
 def _source_points(geom, idx, level):

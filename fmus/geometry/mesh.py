@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.sparse.csgraph import connected_components
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.spatial import cKDTree
 
 __all__ = ["MeshError", "SurfaceMesh", "merge_nodes", "normalize_cells"]
@@ -124,38 +124,39 @@ class SurfaceMesh:
         return self.cells[:, 3] == self.cells[:, 2]
 
     # --------------------------------------------------------------- geometry
-    def _triangle_area_vectors(self):
-        """Area vectors (m, 3) of the triangles (0,1,2) and (0,2,3), right-hand rule, m²."""
+    def triangle_area_vectors(self) -> np.ndarray:
+        """(m, 2, 3) area vectors of each cell's triangles (0,1,2) and (0,2,3), right-hand rule,
+        m² (into the fluid; a triangle cell's second one is zero)."""
         p = self.points
         c = self.cells
         p0, p1, p2, p3 = (p[c[:, i]] for i in range(4))
-        a1 = 0.5 * np.cross(p1 - p0, p2 - p0)
-        a2 = 0.5 * np.cross(p2 - p0, p3 - p0)
-        return a1, a2
+        return np.stack([0.5 * np.cross(p1 - p0, p2 - p0), 0.5 * np.cross(p2 - p0, p3 - p0)],
+                        axis=1)
+
+    def triangle_centroids(self) -> np.ndarray:
+        """(m, 2, 3) centroids of each cell's triangles (0,1,2) and (0,2,3), m."""
+        p = self.points
+        c = self.cells
+        p0, p1, p2, p3 = (p[c[:, i]] for i in range(4))
+        return np.stack([(p0 + p1 + p2) / 3.0, (p0 + p2 + p3) / 3.0], axis=1)
 
     def cell_area_vectors(self) -> np.ndarray:
         """(m, 3) sum of the two triangle area vectors (m²); points into the fluid."""
-        a1, a2 = self._triangle_area_vectors()
-        return a1 + a2
+        return self.triangle_area_vectors().sum(axis=1)
 
     def cell_areas(self) -> np.ndarray:
         """(m,) cell areas, m²: sum of the areas of triangles (0,1,2) and (0,2,3)."""
-        a1, a2 = self._triangle_area_vectors()
-        return np.linalg.norm(a1, axis=1) + np.linalg.norm(a2, axis=1)
+        return np.linalg.norm(self.triangle_area_vectors(), axis=2).sum(axis=1)
 
     def cell_centroids(self) -> np.ndarray:
-        """(m, 3) area-weighted centroid of the two triangles, m."""
-        p = self.points
-        c = self.cells
-        p0, p1, p2, p3 = (p[c[:, i]] for i in range(4))
-        a1, a2 = self._triangle_area_vectors()
-        w1 = np.linalg.norm(a1, axis=1)[:, None]
-        w2 = np.linalg.norm(a2, axis=1)[:, None]
-        g1 = (p0 + p1 + p2) / 3.0
-        g2 = (p0 + p2 + p3) / 3.0
-        w = w1 + w2
+        """(m, 3) area-weighted centroid of the two triangles, m (the mean of the corners for a
+        cell of zero area)."""
+        a = np.linalg.norm(self.triangle_area_vectors(), axis=2)      # (m, 2)
+        g = self.triangle_centroids()
+        w = a.sum(axis=1)[:, None]
         safe = np.where(w > 0, w, 1.0)
-        return np.where(w > 0, (w1 * g1 + w2 * g2) / safe, 0.25 * (p0 + p1 + p2 + p3))
+        corners = 0.25 * self.points[self.cells].sum(axis=1)
+        return np.where(w > 0, (a[:, :1] * g[:, 0] + a[:, 1:] * g[:, 1]) / safe, corners)
 
     def cell_normals(self) -> np.ndarray:
         """(m, 3) unit normals into the fluid: normalized sum of the triangle area vectors.
@@ -177,6 +178,13 @@ class SurfaceMesh:
         keep[:, 3] = ~self.is_triangle
         cell_of = np.broadcast_to(np.arange(m)[:, None], (m, 4))
         return self.cells[keep], cell_of[keep], keep.sum(axis=1)
+
+    def node_scatter(self):
+        """scipy.sparse (n, m) CSR matrix sharing a cell quantity equally among the cell's distinct
+        nodes (1/3 for a triangle, 1/4 for a quad): node_areas() = node_scatter() @ cell_areas()."""
+        nodes, cell_of, n_nodes = self._distinct_cell_nodes()
+        return csr_matrix((1.0 / n_nodes[cell_of], (nodes, cell_of)),
+                          shape=(self.n_points, self.n_cells))
 
     def node_areas(self) -> np.ndarray:
         """(n,) lumped tributary areas, m²: each cell's area shared equally by its distinct

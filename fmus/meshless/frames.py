@@ -41,10 +41,13 @@ def tangent_frames(normals):
     a = 1.0 / np.where(sing, 1.0, den)
     b = -a * x * y
     t1 = (1.0 - a * x * x)[:, None] * _U + b[:, None] * _V - x[:, None] * _W
-    # re-orthogonalize to round-off (a grows as n approaches POLE) and close the frame
-    t1 -= np.einsum("ij,ij->i", t1, n)[:, None] * n
     t1[sing] = _U
+    # orthonormal to round-off also where 1 + z loses digits (n within ~1e-4 of POLE): normalize,
+    # then project out n twice ("twice is enough", Gram-Schmidt), then close the frame
     t1 /= np.linalg.norm(t1, axis=1)[:, None]
+    for _ in range(2):
+        t1 -= np.einsum("ij,ij->i", t1, n)[:, None] * n
+        t1 /= np.linalg.norm(t1, axis=1)[:, None]
     t2 = np.cross(n, t1)
     return t1, t2
 

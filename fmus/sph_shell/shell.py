@@ -22,10 +22,12 @@ except ModuleNotFoundError as _exc:     # no numba: the same arithmetic with num
     if not (_exc.name or "").startswith("numba"):
         raise
     from . import kernels_numpy as kernels
-from .discretization import LAYOUTS, node_areas, node_normals, node_scatter
+from ..geometry.mesh import SurfaceMesh
+from ..meshless import tangent_frames
+from .discretization import LAYOUTS
 from .discretization import stress_points as make_stress_points
 from .material import Material, ShellSection
-from .mls import mls_operators, tangent_frames
+from .mls import mls_operators
 from .rotation import quaternion_matrices
 from .supports import build_projectors
 
@@ -119,17 +121,18 @@ class SPHShell:
         self.damping = float(damping)
         self.safety = float(safety)
 
-        # particles
-        self.D = node_normals(X, cells)
+        # particles: directors and areas are the mesh's published n0 and area
+        geo = mesh if isinstance(mesh, SurfaceMesh) else SurfaceMesh(X, cells)
+        self.D = geo.node_normals()
         self.t1, self.t2 = tangent_frames(self.D)
-        self.area0 = node_areas(X, cells)
-        self._scatter = node_scatter(cells, n)
+        self.area0 = geo.node_areas()
+        self._scatter = geo.node_scatter()
         self._scatter32 = _csr32(self._scatter)
         self._cells = np.ascontiguousarray(cells, dtype=np.int64)
         self._cell_an = np.empty((len(cells), 3))        # work array of follower_forces
 
         # stress points and constant MLS operators
-        spts = make_stress_points(X, cells, stress_points)
+        spts = make_stress_points(geo, stress_points)
         ops = mls_operators(X, spts["x"], spts["normal"], self.support_factor * spts["spacing"])
         self.n_stress = ns = len(spts["x"])
         self.stress_x = spts["x"]

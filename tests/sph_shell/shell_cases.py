@@ -5,7 +5,7 @@ from fmus.geometry.generators import plate, cube_sphere, cylinder
 from fmus.geometry.mesh import SurfaceMesh
 from fmus.sph_shell import SPHShell, Support, near_plane
 from fmus.sph_shell.material import Material, ShellSection
-from fmus.sph_shell.mls import tangent_frames
+from fmus.meshless import tangent_frames
 from fmus.sph_shell.rotation import rotate_vectors
 
 STEEL = dict(E=210e9, nu=0.3, rho=7850.0)

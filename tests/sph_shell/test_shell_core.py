@@ -3,7 +3,7 @@ null space (no spurious modes), stable step, energy drift, rollback, loads and b
 import numpy as np
 import pytest
 
-from fmus.geometry.generators import cube_sphere, cylinder, plate
+from fmus.geometry.generators import capped_cylinder, cube_sphere, cylinder, plate
 from fmus.sph_shell import SPHShell, Support, near_plane
 from fmus.sph_shell.rotation import rotation_matrices
 from shell_cases import section
@@ -28,6 +28,22 @@ def test_mls_reproduces_linear_fields(sphere_shell):
         assert np.abs(s(G) * R).max() < 1e-12
         assert np.abs(s(G * o["xi1"]) - (k == 0)).max() < 1e-12
         assert np.abs(s(G * o["xi2"]) - (k == 1)).max() < 1e-12
+
+
+def test_directors_and_areas_are_the_published_mesh_geometry():
+    """The shell's reference directors D and areas are SurfaceMesh's node normals and areas, the
+    n0 and area every structure FMU publishes, bit for bit. The shell's former directors, the
+    normalized sum of the adjacent cells' area vectors, differ from n0 at the warped quads of the
+    caps (|a1| + |a2| > |a1 + a2|): checked here to be > 1e-6 degrees, so the test can fail."""
+    mesh = capped_cylinder(1.2, 0.1, 0.05)
+    sh = SPHShell(mesh, section(t=0.005))
+    old = mesh.node_scatter() @ mesh.cell_area_vectors()
+    old /= np.linalg.norm(old, axis=1)[:, None]
+    cos = np.clip(np.einsum("ij,ij->i", old, mesh.node_normals()), -1.0, 1.0)
+    assert np.degrees(np.arccos(cos)).max() > 1e-6
+    np.testing.assert_array_equal(sh.D, mesh.node_normals())
+    np.testing.assert_array_equal(sh.area0, mesh.node_areas())
+    np.testing.assert_allclose(sh.mass, 7850.0 * 0.005 * mesh.node_areas(), rtol=1e-15)
 
 
 @pytest.mark.parametrize("mesh", [cube_sphere(1.0, 4), cylinder(2.0, 0.5, 16, 6)],
@@ -59,7 +75,7 @@ def test_patch_test_linear_field_gives_exact_constant_strain():
     L = np.array([[0.02, -0.01, 0.0], [0.015, -0.03, 0.0], [0.01, 0.02, 0.0]])
     F = np.eye(3) + L
     e, k, g = sh.strains(sh.X + sh.X @ L.T, sh.D)
-    # tangent frames of the stress points: e1 = x-axis-projection rule (plate normal +z)
+    # the stress points' tangent frames (fmus.meshless.tangent_frames of the normal +z)
     E = 0.5 * (F.T @ F - np.eye(3))
     e1, e2 = sh._mls["e1"], sh._mls["e2"]
     E11 = np.einsum("si,ij,sj->s", e1, E, e1)

@@ -9,7 +9,7 @@ import pytest
 
 from fmus.geometry.generators import cube_sphere, plate, sphere
 from fmus.sph_shell import SPHShell
-from fmus.sph_shell.discretization import triangle_area_vectors
+from fmus.geometry.mesh import SurfaceMesh
 from fmus.sph_shell.rotation import quaternion_rotate, quaternion_step
 from shell_cases import KERNEL_CASES, kernel_case, section
 
@@ -79,7 +79,7 @@ def reference_external(sh, pressure, forces):
     summed area vectors of each cell's two triangles, plus the forces."""
     f = np.zeros((sh.n, 3)) if forces is None else forces.copy()
     if pressure is not None:
-        an = sh._scatter @ triangle_area_vectors(sh.x, sh.cells).sum(axis=1)
+        an = sh._scatter @ SurfaceMesh(sh.x, sh.cells).cell_area_vectors()
         f -= pressure[:, None] * an
     return f
 
@@ -159,7 +159,7 @@ def test_kernel_follower_pressure_matches_numpy(mesh):
     sh.x = _deformed(sh, seed=2, amp=0.03)[0]
     p = 1e6 * (1.0 + np.random.default_rng(5).random(sh.n))
     _close(sh.pressure_forces(p), reference_external(sh, p, None))
-    an = sh._scatter @ triangle_area_vectors(sh.x, sh.cells).sum(axis=1)
+    an = sh._scatter @ SurfaceMesh(sh.x, sh.cells).cell_area_vectors()
     _close(sh.current_normals(), an / np.linalg.norm(an, axis=1)[:, None])
 
 

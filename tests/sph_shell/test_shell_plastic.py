@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from fmus.geometry.generators import cube_sphere, cylinder
-from fmus.sph_shell.mls import tangent_frames
+from fmus.meshless import tangent_frames
 from fmus.sph_shell import SPHShell, Support
 from shell_cases import relax, section
 
@@ -41,7 +41,16 @@ def test_force_driven_tube_follows_uniaxial_hardening_curve():
     unit = np.zeros((sh.n, 3))
     unit[right, 0] = A0 / len(right)                     # end force per unit nominal stress
     sh.damping = 0.5 * np.pi * np.sqrt(E / RHO) / (2 * L)
-    axial = np.abs(tangent_frames(sh.stress_normal)[0][:, 0]) > 0.5    # e1 along the axis
+    # normal strain along a tangent u of the stress points: the [e11, e22, 2 e12] of their
+    # tangent frames (t1, t2) rotated onto u (axial: x, hoop: n x x, unit on the cylinder)
+    t1, t2 = tangent_frames(sh.stress_normal)
+
+    def along(e, u):
+        c, s = np.einsum("ij,ij->i", t1, u), np.einsum("ij,ij->i", t2, u)
+        return c * c * e[:, 0] + s * s * e[:, 1] + c * s * e[:, 2]
+
+    axis = np.tile([1.0, 0.0, 0.0], (sh.n_stress, 1))
+    circ = np.cross(sh.stress_normal, axis)
     mid = np.abs(sh.stress_x[:, 0]) < 0.25 * L
     P_prev = 0.0
     for level in (0.8, 1.1, 1.3, 1.5, 1.7):
@@ -49,8 +58,8 @@ def test_force_driven_tube_follows_uniaxial_hardening_curve():
         relax(sh, 30000, forces=P * unit, ramp=1000, tol=1e-10, chunk=10, start=P_prev / P)
         P_prev = P
         e = sh.strains()[0]
-        E11 = np.where(axial, e[:, 0], e[:, 1])[mid]
-        Eh = np.where(axial, e[:, 1], e[:, 0])[mid].mean()
+        E11 = along(e, axis)[mid]
+        Eh = along(e, circ)[mid].mean()
         S = P / np.sqrt(1 + 2 * E11.mean())
         S_curve = min(E * E11.mean(), (SY + H * E11.mean()) / (1 + H / E))
         eps_p = max(0.0, E11.mean() - S / E)
