@@ -9,9 +9,12 @@ Conventions (project-wide): SI units, global Cartesian frame, unit normals point
 into the fluid, pressure positive in compression, the force of pressure p on a wet element of area A
 and normal n is f = -p A n.
 
-MLS construction (:func:`mls_matrix`), for each target point t with unit normal n_t:
+MLS construction (:func:`mls_matrix`, on the meshless core fmus.meshless: frames, ball-query pairs,
+kernels, moment matrices, shape functions, enlarge-and-retry), for each target point t with unit
+normal n_t:
 
-* tangent frame (t1, t2, n_t); each source j has in-plane coordinates xi = (x_j - x_t).t1,
+* tangent frame (t1, t2, n_t) (fmus.meshless.tangent_frames, the rule the shell uses too); each
+  source j has in-plane coordinates xi = (x_j - x_t).t1,
   eta = (x_j - x_t).t2 and normal offset zeta = (x_j - x_t).n_t;
 * linear basis p = [1, xi/r, eta/r] (scaled by the radius so the moment matrix is dimensionless),
   Wendland C2 weight w(d/r) = (1 - q)^4 (4 q + 1), q = |x_j - x_t| / r < 1;

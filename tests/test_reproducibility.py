@@ -105,9 +105,9 @@ def _frame_jump(frames, normals, seed):
 def test_tangent_frames_are_continuous_in_round_off(name):
     """The one frame rule (fmus.meshless.tangent_frames) on the node and cell normals of every
     mesh above: no frame moves beyond round-off (measured <= 8.5e-14, on the sphere, whose nearest
-    normal is 0.051 from POLE: the sensitivity grows like 1 / |n - POLE|). The former shell rule (e1 from the
-    global axis of smallest |n_k|) fails the same check by O(1) at the cap poles, n = (+-1, 0, 0)
-    with the tie |n_y| = |n_z| = 0, which shows the check can fail."""
+    normal is 0.051 from POLE: the sensitivity grows like 1 / |n - POLE|). The former shell rule
+    (e1 from the global axis of smallest |n_k|) fails the same check by O(1) at the cap poles,
+    n = (+-1, 0, 0) with the tie |n_y| = |n_z| = 0, which shows the check can fail."""
     from fmus.meshless import POLE, tangent_frames
 
     def argmin_rule(n):

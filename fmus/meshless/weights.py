@@ -1,4 +1,5 @@
-"""MLS weight functions of q = distance / support radius (dimensionless, w(0) = 1, w(q >= 1) = 0)."""
+"""MLS weight functions of q = distance / support radius (dimensionless; w(0) = 1, w = 0 for
+q >= 1)."""
 import numpy as np
 
 

@@ -30,8 +30,8 @@ def test_warped_quad_area_centroid_normal_exact(h):
     np.testing.assert_allclose(m.node_areas(), np.full(4, np.sqrt(1 + h * h) / 4), rtol=RT)
     np.testing.assert_allclose(m.triangle_area_vectors()[0], [[0, -h / 2, 0.5], [-h / 2, 0, 0.5]],
                                rtol=RT, atol=RT)
-    np.testing.assert_allclose(m.triangle_centroids()[0], [[2 / 3, 1 / 3, h / 3], [1 / 3, 2 / 3, h / 3]],
-                               rtol=RT, atol=RT)
+    np.testing.assert_allclose(m.triangle_centroids()[0],
+                               [[2 / 3, 1 / 3, h / 3], [1 / 3, 2 / 3, h / 3]], rtol=RT, atol=RT)
 
 
 def test_node_scatter_shares_cells_equally_among_distinct_nodes():
@@ -42,7 +42,8 @@ def test_node_scatter_shares_cells_equally_among_distinct_nodes():
     S = m.node_scatter().toarray()
     np.testing.assert_array_equal(S, [[0.25, 0], [0.25, 1 / 3], [0.25, 1 / 3], [0.25, 0], [0, 1 / 3]])
     np.testing.assert_allclose(S @ m.cell_areas(), m.node_areas(), rtol=RT)
-    np.testing.assert_allclose(m.node_areas(), [0.25, 0.25 + 1 / 6, 0.25 + 1 / 6, 0.25, 1 / 6], rtol=RT)
+    np.testing.assert_allclose(m.node_areas(), [0.25, 0.25 + 1 / 6, 0.25 + 1 / 6, 0.25, 1 / 6],
+                               rtol=RT)
 
 
 def test_triangle_cell_geometry_and_node_areas():

@@ -102,8 +102,8 @@ def test_moment_matrices_match_dense_sums():
     for t in range(5):
         s = rows == t
         for c in range(2):
-            np.testing.assert_allclose(A[c, t], (w[s, c, None, None] * p[s, :, None] * p[s, None, :]).sum(0),
-                                       rtol=1e-13, atol=1e-14)
+            dense = (w[s, c, None, None] * p[s, :, None] * p[s, None, :]).sum(0)
+            np.testing.assert_allclose(A[c, t], dense, rtol=1e-13, atol=1e-14)
     np.testing.assert_array_equal(moment_matrices(rows, 5, p, w[:, 0]), A[0])
 
 
