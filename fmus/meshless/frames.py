@@ -25,6 +25,7 @@ import numpy as np
 _U = np.array([0.9572452183010365, -0.1597660875804857, -0.24115635861205392])
 _V = np.array([0.0, 0.8336499923211392, -0.5522931199127548])
 _W = np.array([0.2892777074712135, 0.5286799481370454, 0.7980074688861064])
+_UVW = np.array([_U, _V, _W])
 #: the one normal direction at which the frame is singular
 POLE = -_W
 
@@ -34,25 +35,29 @@ def tangent_frames(normals):
     (global frame; normalized here). Rule and continuity: module docstring. The singular
     direction n = POLE itself (1 + n.W = 0) gets (U, -V)."""
     n = np.asarray(normals, dtype=float).reshape(-1, 3)
-    n = n / np.linalg.norm(n, axis=1)[:, None]
-    x, y, z = n @ _U, n @ _V, n @ _W
+    n = n / np.sqrt(_dot(n, n))[:, None]
+    x, y, z = (n @ _UVW.T).T
     den = 1.0 + z
     sing = ~(den > 0.0)
     a = 1.0 / np.where(sing, 1.0, den)
     b = -a * x * y
-    t1 = (1.0 - a * x * x)[:, None] * _U + b[:, None] * _V - x[:, None] * _W
+    t1 = np.column_stack([1.0 - a * x * x, b, -x]) @ _UVW
     t1[sing] = _U
     # orthonormal to round-off also where 1 + z loses digits (n within ~1e-4 of POLE): normalize,
     # then project out n twice ("twice is enough", Gram-Schmidt), then close the frame
-    t1 /= np.linalg.norm(t1, axis=1)[:, None]
+    t1 /= np.sqrt(_dot(t1, t1))[:, None]
     for _ in range(2):
-        t1 -= np.einsum("ij,ij->i", t1, n)[:, None] * n
-        t1 /= np.linalg.norm(t1, axis=1)[:, None]
+        t1 -= _dot(t1, n)[:, None] * n
+        t1 /= np.sqrt(_dot(t1, t1))[:, None]
     t2 = np.cross(n, t1)
     return t1, t2
+
+
+def _dot(a, b):
+    return np.einsum("ij,ij->i", a, b)
 
 
 def tangent_coordinates(d, t1, t2):
     """(k, 2) components (d.t1, d.t2) of offsets d (k, 3) along the tangents t1, t2 (k, 3);
     same units as d."""
-    return np.stack([np.einsum("ij,ij->i", d, t1), np.einsum("ij,ij->i", d, t2)], axis=1)
+    return np.stack([_dot(d, t1), _dot(d, t2)], axis=1)

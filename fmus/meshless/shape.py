@@ -46,11 +46,13 @@ def linear_shape_functions(rows, m, xi, w, *, dw=None, radius=None, max_cond=np.
     pairs of targets that are not ok.
     """
     rows = np.asarray(rows)
-    p = np.column_stack([np.ones(len(rows)), xi])
+    p = np.empty((len(rows), 3))
+    p[:, 0] = 1.0
+    p[:, 1:] = xi
     count = np.bincount(rows, minlength=m)
-    A = moment_matrices(rows, m, p, w)
-    scale = np.where(A[:, 0, 0] > 0.0, A[:, 0, 0], 1.0)
-    An = A / scale[:, None, None]                       # dimensionless, A_00 = 1
+    An = moment_matrices(rows, m, p, w)
+    scale = np.where(An[:, 0, 0] > 0.0, An[:, 0, 0], 1.0)
+    An /= scale[:, None, None]                          # dimensionless, A_00 = 1
     ev = np.linalg.eigvalsh(An)
     with np.errstate(divide="ignore", invalid="ignore"):
         cond = np.where(ev[:, 0] > 0.0, ev[:, 2] / ev[:, 0], np.inf)
