@@ -26,11 +26,12 @@ def moment_matrices(rows, m, p, w):
     basis values."""
     W = np.asarray(w, dtype=float)
     cols = W[:, None] if W.ndim == 1 else W
+    pT = np.ascontiguousarray(np.asarray(p, dtype=float).T)      # (3, k): contiguous rows
     A = np.empty((cols.shape[1], m, 3, 3))
-    for a, b in _UPPER:
-        pab = p[:, a] * p[:, b]
-        for c in range(cols.shape[1]):
-            A[c, :, a, b] = A[c, :, b, a] = np.bincount(rows, weights=pab * cols[:, c], minlength=m)
+    for c in range(cols.shape[1]):
+        wp = pT * cols[:, c]                                     # w_j p_j, (3, k)
+        for a, b in _UPPER:
+            A[c, :, a, b] = A[c, :, b, a] = np.bincount(rows, weights=wp[a] * pT[b], minlength=m)
     return A[0] if W.ndim == 1 else A
 
 
