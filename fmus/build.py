@@ -48,10 +48,10 @@ UNITS = {
                            "plane-wave approximation fluid p = p_inc + rho*c*u_s"),
     "daa_fluid": UnitKind("daa_fluid", "fluid", "daa_fluid/slave.py",
                           ("daa_fluid", "wave", "geometry"),
-                          "boundary-element DAA fluid (PWA, VMA, DAA1, DAA2, DAA2c)",
+                          "boundary-element DAA fluid (PWA, VMA, DAA1, DAA2, CDAA2, DAA2d)",
                           ("pressure_table", "describe_variables")),
     "sph_shell": UnitKind("sph_shell", "structure", "sph_shell/slave.py",
-                          ("sph_shell", "geometry"),
+                          ("sph_shell", "meshless", "geometry"),
                           "SPH Mindlin-Reissner shell (total Lagrangian, elastic/elastoplastic)",
                           ("supports", "describe_variables")),
 }
