@@ -66,8 +66,8 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
         warnings.append(
             "the structure's rotary-inertia scaling"
             + (f" (factor {factor:.3g})" if factor is not None else "") + " "
-            f"lowers the flexural frequency of the mesh's shortest waves (2 spacings) by "
-            f"{100 * shift:.1f} % (> {100 * ROTARY_SHIFT_WARN:.0f} %; longer waves less, "
+            f"lowers the flexural frequency of the body's lowest bending modes by "
+            f"{100 * shift:.1f} % (> {100 * ROTARY_SHIFT_WARN:.0f} %; shorter waves more, "
             "docs/shell.md §9); sph_shell: set the structure parameter rotary_scaling = 1 for the "
             "physical rotary inertia (a smaller stable step)")
     for w in warnings:
@@ -104,7 +104,7 @@ def format_diagnostics(summary: dict) -> str:
     if st.get("rotary_inertia_factor") is not None:
         parts.append(f"rotary-inertia factor {st['rotary_inertia_factor']:.3g}")
     if st.get("rotary_frequency_shift") is not None:
-        parts.append(f"flexural shift at 2 spacings {100 * st['rotary_frequency_shift']:.2g} %")
+        parts.append(f"lowest bending frequencies shifted {100 * st['rotary_frequency_shift']:.2g} %")
     if parts:
         out.append("  structure: " + ", ".join(parts))
     rb = summary.get("rigid_body")

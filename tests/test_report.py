@@ -23,7 +23,8 @@ import scipy.linalg as sla
 
 from fmus.daa_fluid.bem import added_mass_operator, rigid_added_mass
 from fmus.geometry.generators import capped_cylinder, sphere
-from fmus.sph_shell.shell import mindlin_flexural_frequency, rotary_frequency_shift
+from fmus.sph_shell.shell import (lowest_bending_wavelength, mindlin_flexural_frequency,
+                                  rotary_frequency_shift)
 from orchestrator import report
 from orchestrator.case import load_case
 from orchestrator.results import open_results
@@ -108,9 +109,17 @@ def test_mindlin_long_waves_are_kirchhoff_and_unscaled_shift_is_zero():
     k = 1.0    # kt = 0.01: Mindlin differs from Kirchhoff by O((kt)^2) ~ 1e-4
     kirchhoff = k ** 2 * np.sqrt(MAT["E"] * MAT["t"] ** 2 / (12 * (1 - MAT["nu"] ** 2) * MAT["rho"]))
     assert mindlin_flexural_frequency(k, **MAT) == pytest.approx(kirchhoff, rel=1e-3)
-    assert rotary_frequency_shift(0.024, **MAT, inertia_factor=1.0) == 0.0
-    s5, s30 = (rotary_frequency_shift(0.024, **MAT, inertia_factor=a) for a in (5.0, 30.0))
+    assert rotary_frequency_shift(0.048, **MAT, inertia_factor=1.0) == 0.0
+    s5, s30 = (rotary_frequency_shift(0.048, **MAT, inertia_factor=a) for a in (5.0, 30.0))
     assert 0 < s5 < s30 < 1
+    assert rotary_frequency_shift(0.4, **MAT, inertia_factor=30.0) < s30      # longer waves less
+
+
+def test_lowest_bending_wavelength_is_twice_the_second_principal_extent():
+    from fmus.geometry.generators import plate
+    assert lowest_bending_wavelength(capped_cylinder(1.2, 0.1, 0.05).points) == pytest.approx(0.4, rel=0.01)
+    assert lowest_bending_wavelength(plate(1.0, 0.5, 10, 5).points) == pytest.approx(1.0, rel=1e-9)
+    assert lowest_bending_wavelength(sphere(1.0, 200).points) == pytest.approx(4.0, rel=0.02)
 
 
 class _FakeUnit:
@@ -174,8 +183,8 @@ def test_summary_reports_diagnostics_and_rigid_motion(short_run):
     d = on_disk["diagnostics"]
     st, fl = d["structure"], d["fluid"]
     # the shell's own figures (this mesh: factor 29.3, dt_stable 8.5 µs); the sub-steps it took
-    # in the last step are ceil(dt / dt_stable) = 2; the scaling shifts the 2-spacing flexural
-    # wave by 25 % (Mindlin, shell.rotary_frequency_shift), so the run warns
+    # in the last step are ceil(dt / dt_stable) = 2; the scaling lowers the lowest bending modes
+    # (wavelength 0.4 m, twice the diameter) by more than 1 % (Mindlin), so the run warns
     assert st["rotary_inertia_factor"] > 1 and 0 < st["dt_stable"] < 1e-5
     assert st["substeps_per_step"] == st["substeps_last_step"] == int(np.ceil(1e-5 / st["dt_stable"]))
     assert st["substeps_per_step"] >= 2

@@ -58,14 +58,24 @@ def mindlin_flexural_frequency(k, *, E, nu, rho, t, shear_factor=5.0 / 6.0, iner
     return np.sqrt(w2)
 
 
-def rotary_frequency_shift(spacing, *, E, nu, rho, t, inertia_factor, shear_factor=5.0 / 6.0):
-    """1 - omega_scaled / omega_physical of the Mindlin flexural branch at the shortest wavelength
-    a mesh of particle spacing ``spacing`` (m) resolves, 2 spacings (k = pi / spacing); 0 for an
-    unscaled rotary inertia. The longer waves are shifted less (docs/shell.md §9)."""
-    k = np.pi / spacing
+def rotary_frequency_shift(wavelength, *, E, nu, rho, t, inertia_factor, shear_factor=5.0 / 6.0):
+    """1 - omega_scaled / omega_physical of the Mindlin flexural branch at ``wavelength`` (m,
+    k = 2 pi / wavelength); 0 for an unscaled rotary inertia. Shorter waves are shifted more
+    (docs/shell.md §9)."""
+    k = 2.0 * np.pi / wavelength
     kw = dict(E=E, nu=nu, rho=rho, t=t, shear_factor=shear_factor)
     return float(1.0 - mindlin_flexural_frequency(k, inertia_factor=inertia_factor, **kw)
                  / mindlin_flexural_frequency(k, inertia_factor=1.0, **kw))
+
+
+def lowest_bending_wavelength(X) -> float:
+    """Wavelength (m) of the lowest bending modes of a body with points X (n, 3): two of its second
+    principal extent (a half wave across the body: the shorter side of a plate, the diameter of a
+    cylinder or a sphere), from the singular values of the centred points (docs/shell.md §9)."""
+    Y = np.asarray(X, float) - np.mean(X, axis=0)
+    _, _, Vt = np.linalg.svd(Y, full_matrices=False)
+    ext = np.ptp(Y @ Vt.T, axis=0)              # extents along the principal axes, descending
+    return 2.0 * float(ext[1])
 
 
 def _dot(a, b):
@@ -218,10 +228,12 @@ class SPHShell:
         self.rotary_inertia_factor = alpha
         self.inertia = alpha * self.rho * t**3 * self.area0 / 12.0
         shear = getattr(section, "shear_factor", 5.0 / 6.0)
-        #: flexural-frequency lowering by the scaling at the 2-spacing wavelength (reporting)
-        self.rotary_frequency_shift = rotary_frequency_shift(
-            h_mean, E=float(mat.E), nu=float(mat.nu), rho=self.rho, t=t, inertia_factor=alpha,
-            shear_factor=float(shear))
+        #: flexural-frequency lowering by the scaling for the body's lowest bending modes and for
+        #: the shortest waves the mesh resolves (2 spacings): reporting, docs/shell.md §9
+        kw = dict(E=float(mat.E), nu=float(mat.nu), rho=self.rho, t=t, inertia_factor=alpha,
+                  shear_factor=float(shear))
+        self.rotary_frequency_shift = rotary_frequency_shift(lowest_bending_wavelength(X), **kw)
+        self.rotary_frequency_shift_shortest = rotary_frequency_shift(2.0 * h_mean, **kw)
 
         # supports
         self._bc_nodes, self._Pv, self._Pw = build_projectors(tuple(supports), X)
