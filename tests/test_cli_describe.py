@@ -92,7 +92,7 @@ def test_params_shows_allowed_values_and_vectors(fmu_cache):
     out = _cli("params", "daa_fluid", "--cache", fmu_cache)
     assert out.returncode == 0, out.stderr
     line = lambda name: next(ln for ln in out.stdout.splitlines() if ln.startswith(name + " "))
-    assert "pwa | vma | daa1 | daa2 | daa2c" in line("order")
+    assert "pwa | vma | daa1 | daa2 | cdaa2 | daa2d" in line("order")
     assert "plane | spherical" in line("front")
     assert "true | false" in line("cavitation")
     assert re.search(r"Real\s+1\s+\[1, 0, 0\]", line("direction[3]"))
