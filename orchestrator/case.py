@@ -73,7 +73,7 @@ class CouplingSpec:
     """``[coupling]``: how the two units are coupled (docs/coupling.md)."""
 
     dt: float                             # communication step, s
-    order: str = "fluid_first"            # or "structure_first" (paper Table 1)
+    sequence: str = "fluid_first"         # or "structure_first": which unit steps first (paper Table 1)
     loads: str = "consistent"             # or "conservative"
     support_radius: float = 1.5           # MLS support radius / local spacing of the interface maps
     normal_cos_min: float = 0.5
@@ -448,9 +448,18 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
                         "fluid mesh cannot default to the structure's)")
     c = _Reader(path, "coupling", top.get("coupling", dict))
     dt = c.get("dt", (int, float), check=_positive)
-    order = c.get("order", str, "fluid_first",
-                  check=lambda v: None if v in ("fluid_first", "structure_first") else
-                  f"expected 'fluid_first' or 'structure_first', got {v!r}")
+    def _seq(v):
+        return None if v in ("fluid_first", "structure_first") else \
+            f"expected 'fluid_first' or 'structure_first', got {v!r}"
+    sequence = c.get("sequence", str, None, check=_seq)
+    if "order" in c.table:     # the name before 0.2: "order" also named the fluid's DAA order
+        old = c.get("order", str, check=_seq)
+        if sequence is not None:
+            raise c.err("order", "give sequence only (order is its old name)")
+        warnings.warn(f"{path}: [coupling] order is deprecated: call it sequence (which unit steps "
+                      "first)", FutureWarning, stacklevel=2)
+        sequence = old
+    sequence = CouplingSpec.sequence if sequence is None else sequence
     loads = c.get("loads", str, "consistent",
                   check=lambda v: None if v in ("consistent", "conservative") else
                   f"expected 'consistent' or 'conservative', got {v!r}")
@@ -541,7 +550,7 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
         raise out.err("snapshots", f"expected a list of times within [{start}, {end}], got {snaps!r}")
     out.finish()
     top.finish()
-    coupling = CouplingSpec(dt=float(dt), order=order, loads=loads, support_radius=float(support),
+    coupling = CouplingSpec(dt=float(dt), sequence=sequence, loads=loads, support_radius=float(support),
                             normal_cos_min=float(cosmin), scheme=scheme, implicit=implicit,
                             check_stability=check_stability, channels=channels,
                             step_timeout=float(step_timeout), predictor=predictor)

@@ -56,7 +56,7 @@ class Master:
     """Couples ``structure`` and ``fluid`` (instances of :class:`Unit`, not yet instantiated)."""
 
     def __init__(self, structure: Unit, fluid: Unit, *, loads="consistent", support=1.5,
-                 normal_cos_min=0.5, order="fluid_first", implicit=None, fluid_motion="auto",
+                 normal_cos_min=0.5, sequence="fluid_first", implicit=None, fluid_motion="auto",
                  predictor="none"):
         """``implicit``: an :class:`orchestrator.coupling.implicit.ImplicitCoupling`, or None
         (explicit, in ``order``, with the structure ``predictor``: "none" or "linear", see
@@ -72,8 +72,8 @@ class Master:
         if implicit is not None and predictor != "none":
             raise ValueError(f"predictor = {predictor!r} is for explicit coupling (the implicit "
                              "scheme iterates from the motion at t)")
-        self.scheme = implicit if implicit is not None else SerialExplicit(order, predictor)
-        self.loads, self.order = loads, order
+        self.scheme = implicit if implicit is not None else SerialExplicit(sequence, predictor)
+        self.loads, self.sequence = loads, sequence
         self.support, self.normal_cos_min = support, normal_cos_min
         if loads == "conservative" and not structure.has("f"):
             raise UnitError(f"{structure.label}: conservative loads need the force input 'f[i,k]', "

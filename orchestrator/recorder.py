@@ -62,7 +62,7 @@ class Recorder:
                  "structure_fmu": str(paths["structure"]), "structure_guid": s.guid,
                  "structure_model": s.md.modelName, "fluid_fmu": str(paths["fluid"]),
                  "fluid_guid": f.guid, "fluid_model": f.md.modelName, "dt": c.dt,
-                 "coupling_order": c.order, "loads": c.loads, "same_mesh": same_mesh,
+                 "coupling_sequence": c.sequence, "loads": c.loads, "same_mesh": same_mesh,
                  "scheme": c.scheme, "rigid_weights": None}
         self.rigid_weights, attrs["rigid_weights"] = report.rigid_weights(master)
         self.writer = checkpointer.results_writer(h5, series, static=static, attrs=attrs)

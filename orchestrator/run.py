@@ -48,7 +48,7 @@ def make_master(case: Case, s, f) -> Master:
         from .coupling.implicit import ImplicitCoupling, ImplicitOptions
         implicit = ImplicitCoupling(ImplicitOptions.from_case(c.implicit))
     return Master(s, f, loads=c.loads, support=c.support_radius, normal_cos_min=c.normal_cos_min,
-                  order=c.order, implicit=implicit, predictor=c.predictor)
+                  sequence=c.sequence, implicit=implicit, predictor=c.predictor)
 
 
 def time_loop(case: Case, master: Master, monitor, recorder, ckpt, state: RunState, progress) -> None:

@@ -206,6 +206,21 @@ def test_old_support_key_is_read_with_a_warning(tmp_path):
         load_case(write(tmp_path, data))
 
 
+def test_old_order_key_is_read_with_a_warning(tmp_path):
+    """[coupling] order (which unit steps first, before it was called sequence: "order" also names
+    the fluid's DAA order) still works, with a FutureWarning; giving both is an error."""
+    from orchestrator.case import CaseError, load_case
+
+    data = _copy(BASE)
+    data["coupling"].pop("sequence", None)
+    data["coupling"]["order"] = "structure_first"
+    with pytest.warns(FutureWarning, match="sequence"):
+        assert load_case(write(tmp_path, data)).coupling.sequence == "structure_first"
+    data["coupling"]["sequence"] = "structure_first"
+    with pytest.raises(CaseError, match=r"\[coupling\] order: give sequence only"):
+        load_case(write(tmp_path, data))
+
+
 def test_case_is_frozen_and_replace_validates(tmp_path):
     """A Case cannot be changed after validation; Case.replace gives a changed copy, validated as
     a case file (a bad value is a CaseError naming the file and key), the original untouched."""
@@ -217,15 +232,15 @@ def test_case_is_frozen_and_replace_validates(tmp_path):
     case = load_case(path)
     with pytest.raises(dataclasses.FrozenInstanceError):
         case.coupling.dt = 1.0
-    new = case.replace({"time.end": 2.0e-5, "coupling.order": "structure_first",
+    new = case.replace({"time.end": 2.0e-5, "coupling.sequence": "structure_first",
                         "fluid.parameters.theta": 2.0e-4})
-    assert (new.time.end, new.coupling.order, new.fluid.parameters["theta"]) == (
+    assert (new.time.end, new.coupling.sequence, new.fluid.parameters["theta"]) == (
         2.0e-5, "structure_first", 2.0e-4)
-    assert (case.time.end, case.coupling.order, case.fluid.parameters["theta"]) == (
+    assert (case.time.end, case.coupling.sequence, case.fluid.parameters["theta"]) == (
         1.0e-5, "fluid_first", 1.0e-4)
     assert new.n_steps == 20 and "# time.end = 2e-05  (Case.replace)" in new.text
     for changes, named in [({"time.end": -1.0}, "[time] end"),
-                           ({"coupling.order": "sideways"}, "[coupling] order"),
+                           ({"coupling.sequence": "sideways"}, "[coupling] sequence"),
                            ({"output.every": 0}, "[output] every")]:
         with pytest.raises(CaseError, match=re.escape(f"{path}: {named}")):
             case.replace(changes)

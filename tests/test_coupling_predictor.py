@@ -107,7 +107,7 @@ def test_guardrail_uses_the_predictor_limit(write_case, fmu_cache, tmp_path):
     ('predictor = "linear"\nscheme = "implicit"', "needs scheme = 'explicit'"),
 ])
 def test_bad_predictor_is_a_case_error(write_case, extra, msg):
-    text = taylor_case(M, 2e-7).replace('order = "fluid_first"\npredictor = "none"\n', "")
+    text = taylor_case(M, 2e-7).replace('sequence = "fluid_first"\npredictor = "none"\n', "")
     assert "predictor" not in text
     text = text.replace("[coupling]\n", f"[coupling]\n{extra}\n")
     with pytest.raises(CaseError, match=r"\[coupling\] predictor: " + msg):

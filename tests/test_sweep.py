@@ -200,7 +200,7 @@ def test_member_with_a_bad_value_fails_alone(tmp_path, fmu_cache, cluster):
     # a value out of the range the unit declares (rigid_body: surface_density > 0)
     ("structure.parameters.surface_density", -1.0,
      "[structure.parameters] surface_density: expected a finite number > 0"),
-    ("coupling.order", "backwards", "[coupling] order"),
+    ("coupling.sequence", "backwards", "[coupling] sequence"),
     ("fluid.parameters.no_such_parameter", 1.0, "no parameter 'no_such_parameter'"),
 ])
 def test_bad_key_or_value_exits_2_before_anything_runs(tmp_path, capsys, fmu_cache, key, value,

@@ -67,7 +67,7 @@ def taylor_case(m, dt, *, P0=P0, theta=THETA, order="fluid_first", predictor="no
         parameters = {{ rho = {RHO}, c = {C}, P0 = {P0!r}, theta = {theta!r}, direction = [1.0, 0.0, 0.0] }}
         [coupling]
         dt = {dt!r}
-        order = "{order}"
+        sequence = "{order}"
         predictor = "{predictor}"
         check_stability = {str(check_stability).lower()}
         [time]

@@ -1,12 +1,12 @@
 """Explicit serial staggered coupling (the paper's Table 1), its structure predictor and its
 stability limit.
 
-One communication step [t, t+dt], ``order="fluid_first"`` (the paper's):
+One communication step [t, t+dt], ``sequence="fluid_first"`` (the paper's):
     (c) fluid.doStep      with the structure motion at t mapped to the fluid elements -> p(t+dt)
     (d) map the pressure to structure loads (MLS, consistent or conservative)
     (e,f) structure.doStep with the loads at t+dt                                    -> motion(t+dt)
     (g) map the motion to the fluid element centroids (used by the next step)
-``order="structure_first"``: the structure steps first with the loads at t, then the fluid with the
+``sequence="structure_first"``: the structure steps first with the loads at t, then the fluid with the
 motion at t+dt.
 
 ``predictor="linear"``: the unit that steps second gets its input from the last two steps instead
@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import StabilityError
 
-ORDERS = ("fluid_first", "structure_first")
+SEQUENCES = ("fluid_first", "structure_first")
 #: predictor -> the dashpot number a = rho c dt / m at which the Taylor-plate recursion becomes
 #: unstable, for the more restrictive of the two structure kinds (holding / trapezoidal loads):
 #: none 2 (both), linear 2/3 (holding; trapezoidal 2/sqrt(3)); docs/coupling.md §3
@@ -44,16 +44,16 @@ PREDICTORS = tuple(STABILITY_LIMIT)
 
 
 class SerialExplicit:
-    """The staggered step of a :class:`~orchestrator.master.Master`, in ``order``, with ``predictor``."""
+    """The staggered step of a :class:`~orchestrator.master.Master`, in ``sequence``, with ``predictor``."""
 
-    def __init__(self, order: str = "fluid_first", predictor: str = "none"):
-        if order not in ORDERS:
-            raise ValueError(f"order: expected one of {', '.join(ORDERS)}, got {order!r}")
+    def __init__(self, sequence: str = "fluid_first", predictor: str = "none"):
+        if sequence not in SEQUENCES:
+            raise ValueError(f"sequence: expected one of {', '.join(SEQUENCES)}, got {sequence!r}")
         if predictor not in PREDICTORS:
             raise ValueError(f"predictor: expected one of {', '.join(PREDICTORS)}, got {predictor!r}")
-        self.order, self.predictor = order, predictor
+        self.sequence, self.predictor = sequence, predictor
         #: True when the structure holds the pressure at t + dt over the step (else the one at t)
-        self.fluid_first = order == "fluid_first"
+        self.fluid_first = sequence == "fluid_first"
         # the predictor's memory: step n-1's velocity at the elements (fluid first), or its
         # structure loads and fluid pressure (structure first); None before the first step
         self._memory = {"v_prev": None} if self.fluid_first else {"L_prev": None, "p_prev": None}

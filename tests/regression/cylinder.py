@@ -32,7 +32,7 @@ def run(name, order, cache, outdir, *, structure_params=None):
         "structure.mesh": {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
                            "element_size": 0.05},
         **{f"structure.parameters.{k}": v for k, v in (structure_params or {}).items()},
-        "coupling.order": order, "time.end": STEPS * case.coupling.dt, "output.every": 1,
+        "coupling.sequence": order, "time.end": STEPS * case.coupling.dt, "output.every": 1,
         "output.plots": False, "output.fields": False, "output.snapshots": []})
     summary = run_case(case, cache=cache, progress=False)
     with open_results(summary["results"]) as f:
