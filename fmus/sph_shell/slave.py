@@ -42,7 +42,7 @@ class SPHShellSlave(_base.UnitSlave):
               bounds="[1, inf)"),
         Param("stress_points", "two_per_cell", "", "stress-point layout: two_per_cell | cell_centre",
               kind="String", choices=("two_per_cell", "cell_centre")),
-        Param("support", 2.0, "1", "MLS support radius / particle spacing", bounds=_params.POSITIVE),
+        Param("support_radius", 2.0, "1", "MLS support radius / particle spacing", bounds=_params.POSITIVE),
         Param("hourglass", 0.0, "1", "hourglass penalty (cell_centre layout)"),
         Param("shear_stabilization", 0.0, "1",
               "alpha of the transverse-shear factor t^2/(t^2 + alpha h^2) against shear locking (0 = off)"),
@@ -88,7 +88,7 @@ class SPHShellSlave(_base.UnitSlave):
             raise ValueError("density" + msg[3:] if msg.startswith("rho:") else msg) from None
         section = _mat.ShellSection(mat, self.param("thickness"), n_layers=int(self.param("n_layers")))
         rs = self.param("rotary_scaling")
-        shell = _shell.SPHShell(self.mesh, section, support=self.param("support"),
+        shell = _shell.SPHShell(self.mesh, section, support=self.param("support_radius"),
                                 stress_points=self.param("stress_points"),
                                 hourglass=self.param("hourglass"),
                                 shear_stabilization=self.param("shear_stabilization"),
