@@ -148,8 +148,8 @@ STRUCTURE = Role(
            "largest internal (sub-)step the unit takes; it sub-steps ceil(dt/dt_stable) times in a "
            "communication step dt"),
         _f("rotary_frequency_shift", "scalar", "calculatedParameter", "fixed", "1", False,
-           "relative lowering of the flexural-wave frequency by the rotary-inertia scaling at the "
-           "shortest wavelength the mesh resolves (2 particle spacings), Mindlin plate dispersion"),
+           "relative lowering of the frequency of the body's lowest bending modes by the "
+           "rotary-inertia scaling, Mindlin plate dispersion"),
         _f("n_substeps", "scalar", "output", "continuous", "1", False,
            "internal sub-steps taken in the last communication step"),
     ),

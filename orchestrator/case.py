@@ -275,6 +275,19 @@ class _Reader:
                 raise self.err(key, msg)
         return v
 
+    def renamed(self, key, old, types, default, *, check=None, why=""):
+        """``get(key)``, also read under its former name ``old`` with a FutureWarning (a
+        DeprecationWarning would be hidden from CLI users); both given is an error naming ``old``."""
+        value = self.get(key, types, None, check=check)
+        if old in self.table:
+            former = self.get(old, types, check=check)
+            if value is not None:
+                raise self.err(old, f"give {key} only ({old} is its old name)")
+            warnings.warn(f"{self.path}: [{self.where}] {old} is deprecated: call it {key} ({why})",
+                          FutureWarning, stacklevel=3)
+            value = former
+        return default if value is None else value
+
     def finish(self, allowed_extra=()):
         extra = set(self.table) - self.used - set(allowed_extra)
         if extra:
@@ -448,30 +461,18 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
                         "fluid mesh cannot default to the structure's)")
     c = _Reader(path, "coupling", top.get("coupling", dict))
     dt = c.get("dt", (int, float), check=_positive)
+
     def _seq(v):
         return None if v in ("fluid_first", "structure_first") else \
             f"expected 'fluid_first' or 'structure_first', got {v!r}"
-    sequence = c.get("sequence", str, None, check=_seq)
-    if "order" in c.table:     # the name before 0.2: "order" also named the fluid's DAA order
-        old = c.get("order", str, check=_seq)
-        if sequence is not None:
-            raise c.err("order", "give sequence only (order is its old name)")
-        warnings.warn(f"{path}: [coupling] order is deprecated: call it sequence (which unit steps "
-                      "first)", FutureWarning, stacklevel=2)
-        sequence = old
-    sequence = CouplingSpec.sequence if sequence is None else sequence
+    sequence = c.renamed("sequence", "order", str, CouplingSpec.sequence, check=_seq,
+                         why="which unit steps first; order also names the fluid's DAA order")
     loads = c.get("loads", str, "consistent",
                   check=lambda v: None if v in ("consistent", "conservative") else
                   f"expected 'consistent' or 'conservative', got {v!r}")
-    support = c.get("support_radius", (int, float), None, check=_positive)
-    if "support" in c.table:        # the name before 0.2: "support" also meant the shell's supports
-        old = c.get("support", (int, float), check=_positive)
-        if support is not None:
-            raise c.err("support", "give support_radius only (support is its old name)")
-        warnings.warn(f"{path}: [coupling] support is deprecated: call it support_radius (the MLS "
-                      "support radius / local spacing)", FutureWarning, stacklevel=2)
-        support = old
-    support = CouplingSpec.support_radius if support is None else support
+    support = c.renamed("support_radius", "support", (int, float), CouplingSpec.support_radius,
+                        check=_positive, why="the MLS support radius / local spacing; support also "
+                        "meant the shell's supports")
     cosmin = c.get("normal_cos_min", (int, float), 0.5,
                    check=lambda v: None if -1 <= v <= 1 else f"expected a cosine in [-1, 1], got {v}")
     scheme = c.get("scheme", str, "explicit",

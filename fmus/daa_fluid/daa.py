@@ -256,18 +256,20 @@ class DAAFluid:
         if order.integrates:
             um = np.empty((k, m))                               # u_s: its sub-step mean; xi_s: midpoint
             xim = np.empty((k, m))
-            xi0 = un - self._incident(t)[2]                     # xi_s at the sub-step start
-            for j in range(k):                                  # k + 1 analytic incident samples, O(m) each
+            xi0 = un - st["xii_end"]                            # xi_s at t (incident part kept from t)
+            for j in range(k):                                  # k analytic incident samples, O(m) each
                 s = dt * (j + 1) / k
-                xi1 = un + s * vn - self._incident(t + s)[2]
+                xi_i = self._incident(t + s)[2]                 # the last one is the step end's
+                xi1 = un + s * vn - xi_i
                 um[j] = (xi1 - xi0) / (dt / k)                  # exact mean of u_s over the sub-step
                 xim[j] = 0.5 * (xi0 + xi1)
                 xi0 = xi1
             order.advance(um, xim, h)
+        else:
+            xi_i = self._incident(t + dt)[2]
         # output: the incident field's mean over the step (exact increments of its time integrals),
         # the load the structure holds over the step, so that every panel receives exactly the
         # incident impulse whatever the arrival time falls in the step (docs/daa.md §4.6)
-        _, _, xi_i = self._incident(t + dt)
         imp = self._sampler.impulse(t + dt)
         pinc_end = (imp - st["imp_end"]) / dt
         us_end = vn - (xi_i - st["xii_end"]) / dt
