@@ -9,11 +9,11 @@ Laplace-shifted FFT. It shares no code with the solvers. Here:
   orders, Hankel form of the impedance) and its convergence in N, the FFT step and the shift;
 * each fluid order on a fixed rigid BEM sphere against its own modal solution (5 %);
 * the default order coupled with the SPH shell (evacuated steel sphere) against the exact solution
-  (w at 0/90/180 deg within the model error + the coarse mesh's error, x_cm);
+  (max of w at 0/90/180 deg within the model error + 2 %, x_cm within 1 % once drifting);
 * the free rigid sphere's drift: in tests/benchmarks/bench_sphere_exact.py (it needs a finer mesh).
 
-Mesh: one 384-quad cube-sphere (n = 8 per cube edge: nodes at the poles and at 90 deg), a = 0.5 m,
-shared by the fluid and the shell. Tolerances come from tests/benchmarks/bench_sphere_exact.py (the
+Meshes: 384- and 864-quad cube-spheres (n = 8, 12 per cube edge: nodes at the poles and at 90 deg),
+a = 0.5 m, each shared by the fluid and the shell. Tolerances come from tests/benchmarks/bench_sphere_exact.py (the
 mesh study), quoted where used.
 """
 from __future__ import annotations
@@ -265,47 +265,63 @@ def test_fixed_rigid_sphere_order_vs_its_modal_solution(sphere384, order):
     assert np.all(err < bound), err
 
 
+def peak_error(y, y_ref):
+    """max |y| / max |y_ref| - 1: the normalised max of w (the figure issue 14 quotes)."""
+    return np.abs(y).max() / np.abs(y_ref).max() - 1
+
+
 @pytest.fixture(scope="module")
 def shell_run(sphere384):
+    """The coarsest mesh, to 4 ms: x_cm (on every mesh within 0.06 % of its own model at 1 ms)."""
     mesh, op = sphere384
-    return coupled_shell_run(mesh, op, "daa2", 2e-6, 1.0e-3)
+    return coupled_shell_run(mesh, op, "daa2", 2e-6, 4.0e-3)
 
 
-def test_default_order_shell_vs_exact(shell_run):
-    """The default order (daa2) coupled with the SPH shell, evacuated steel sphere a = 0.5 m, h = 1 cm:
-    w at 0/90/180 deg against the EXACT solution within the model error (daa2's own modal solution vs
-    exact) + the discretization error of this coarse mesh, and against its own modal solution within
-    that discretization error. Errors: max |w - w_ref| / max |w_ref| over 1 ms.
-    Measured (bench_sphere_exact.py shell, dt = 2 us), vs own model: 8.2 / 17.1 / 2.6 % (386
-    particles), 4.5 / 7.5 / 1.4 % (866), 2.8 / 3.2 / 1.0 % (1,538); vs exact at 1,538: 6.2 / 5.3 / 7.7 %;
-    model vs exact 4.8 / 3.0 / 7.3 %. Bound: the 386-particle mesh error + 2 %."""
-    T, W, X, _ = shell_run
+@pytest.fixture(scope="module")
+def shell_run864():
+    """The 864-quad cube-sphere (866 particles), to 1 ms: w, coarse but past the 386-particle mesh's
+    under-resolved bending (its w(90 deg) history is 17 % off its own model)."""
+    mesh = sphere(A, 864, kind="quad")
+    return coupled_shell_run(mesh, added_mass_operator(mesh), "daa2", 2e-6, 1.0e-3)
+
+
+def test_default_order_shell_vs_exact(shell_run864):
+    """The default order (daa2) coupled with the SPH shell, evacuated steel sphere a = 0.5 m, h = 1 cm,
+    against the EXACT solution (issue 14.3): the normalised max of w at 0/90/180 deg within daa2's own
+    model error (its modal solution's max vs the exact one's) + 2 %; and the whole w history against
+    daa2's own modal solution within this mesh's discretization error + 2 %.
+    Measured (bench_sphere_exact.py shell, dt = 2 us, %, 0/90/180 deg), max of w: model vs exact
+    -1.3 / -0.1 / +6.7; vs exact +5.9 / -3.8 / +7.7 (386 particles: fails the first bound at 0 deg,
+    why the 866-particle mesh is used), +2.0 / -1.7 / +7.4 (866). History max|w - w_own| / max|w_own|:
+    9.3 / 17.8 / 2.4 (386), 4.7 / 7.6 / 1.6 (866), 2.8 / 3.2 / 1.0 (1,538): it converges, at 866
+    particles still mostly in the phase of the membrane ringing at 90 deg."""
+    T, W, X, _ = shell_run864
     own = ref.solve(A, STEEL, order="daa2", fluid=FLUID, wave=WAVE, t_end=1.0e-3, N=80)
     ex = ref.solve(A, STEEL, order="exact", fluid=FLUID, wave=WAVE, t_end=1.0e-3, N=80)
-    mesh_err = np.array([0.082, 0.171, 0.026])
+    mesh_err = np.array([0.047, 0.076, 0.016])       # the 866-particle history errors above
     for j in range(3):
-        e_own = history_error(T, W[j], own.t, own.w[j])
-        e_ex = history_error(T, W[j], ex.t, ex.w[j])
-        e_model = history_error(own.t, own.w[j], ex.t, ex.w[j])
-        print(j, e_own, e_ex, e_model)
-        assert e_own < mesh_err[j] + 0.02
-        assert e_ex < e_model + mesh_err[j] + 0.02
+        e_model = abs(peak_error(own.w[j], ex.w[j]))
+        e_ex = abs(peak_error(W[j], ex.w[j]))
+        assert e_ex < e_model + 0.02, (j, e_ex, e_model)
+        assert history_error(T, W[j], own.t, own.w[j]) < mesh_err[j] + 0.02, j
 
 
 def test_default_order_shell_x_cm(shell_run):
-    """x_cm (mass-weighted displacement along the wave) of the coupled shell within 1 % of daa2's own
-    modal solution over the last half of the 1 ms run (measured at 1 ms: -0.01 / +0.06 / +0.01 % with
-    386 / 866 / 1,538 particles). daa2 is NOT exact at
-    n = 1 on the sphere (its impedance q(q+2)/(q^2+2q+4) against q(q+1)/(q^2+2q+2)), so against the
-    exact x_cm it is 2.4 % high at 1 ms; its low-frequency limit (added mass) and the q^2 term are
-    exact, so the final drift is: the reference's daa2 drift at 4 ms is within 0.1 % of exact."""
+    """x_cm (mass-weighted displacement along the wave) of the coupled shell: within 1 % of daa2's own
+    modal solution from 0.5 ms to 4 ms (measured at 1 ms: -0.01 / +0.06 / +0.01 % with 386 / 866 /
+    1,538 particles), and within 1 % of the EXACT x_cm from 2 ms on (measured -0.44 / -0.44 / -0.45 %
+    at 2 / 3 / 4 ms, 386 particles). daa2 is NOT exact at n = 1 on the sphere (its impedance
+    q(q+2)/(q^2+2q+4) against q(q+1)/(q^2+2q+2)), so at 1 ms its x_cm is 2.4 % above the exact one
+    (asserted: a transient of the model, not of the mesh); its low-frequency limit (added mass) and
+    the q^2 term are exact, so the final drift is: the reference's daa2 drift at 4 ms is within 0.1 %
+    of exact."""
     T, _, X, _ = shell_run
-    own = ref.solve(A, STEEL, order="daa2", fluid=FLUID, wave=WAVE, t_end=1.0e-3, N=4)
-    late = T > 0.5e-3
-    xr = np.interp(T[late], own.t, own.x)
-    assert np.abs(X[late] / xr - 1).max() < 0.01
     own = ref.solve(A, STEEL, order="daa2", fluid=FLUID, wave=WAVE, t_end=4.0e-3, N=4)
     ex = ref.solve(A, STEEL, order="exact", fluid=FLUID, wave=WAVE, t_end=4.0e-3, N=4)
+    late = T > 0.5e-3
+    assert np.abs(X[late] / np.interp(T[late], own.t, own.x) - 1).max() < 0.01
+    drift = T >= 2.0e-3
+    assert np.abs(X[drift] / np.interp(T[drift], ex.t, ex.x) - 1).max() < 0.01
     assert own.x[-1] == pytest.approx(ex.x[-1], rel=1e-3)
     assert abs(np.interp(1e-3, own.t, own.x) / np.interp(1e-3, ex.t, ex.x) - 1) > 0.01   # not exact early
 

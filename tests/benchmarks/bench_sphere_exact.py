@@ -64,6 +64,7 @@ def shell():
     ex = ref.solve(A, STEEL, order="exact", fluid=FLUID, wave=WAVE, t_end=1e-3, N=80)
     print("  model (daa2 modal vs exact): " + " / ".join(
         f"{100 * history_error(own.t, own.w[j], ex.t, ex.w[j]):5.2f}" for j in range(3)))
+    pm = [100 * (np.abs(own.w[j]).max() / np.abs(ex.w[j]).max() - 1) for j in range(3)]
     for nc in (384, 864, 1536):
         mesh = sphere(A, nc)
         t0 = time.perf_counter()
@@ -72,6 +73,9 @@ def shell():
         ee = [100 * history_error(T, W[j], ex.t, ex.w[j]) for j in range(3)]
         xo = 100 * (X[-1] / np.interp(T[-1], own.t, own.x) - 1)
         xe = 100 * (X[-1] / np.interp(T[-1], ex.t, ex.x) - 1)
+        pe = [100 * (np.abs(W[j]).max() / np.abs(ex.w[j]).max() - 1) for j in range(3)]
+        print(f"  {mesh.n_points:5d} particles: max of w vs exact " + " / ".join(f"{x:+5.2f}" for x in pe)
+              + " (model " + " / ".join(f"{x:+5.2f}" for x in pm) + ")")
         print(f"  {mesh.n_points:5d} particles: vs own " + " / ".join(f"{x:5.2f}" for x in eo)
               + "; vs exact " + " / ".join(f"{x:5.2f}" for x in ee)
               + f"; x_cm(1 ms) vs own {xo:+.2f} %, vs exact {xe:+.2f} %"
