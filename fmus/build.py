@@ -36,7 +36,7 @@ class UnitKind:
     slave: str
     packages: tuple[str, ...]
     description: str
-    config_keys: tuple[str, ...] = ("describe_variables",)
+    config_keys: tuple[str, ...] = ("array_only", "describe_variables")
 
 
 UNITS = {
@@ -49,16 +49,34 @@ UNITS = {
     "daa_fluid": UnitKind("daa_fluid", "fluid", "daa_fluid/slave.py",
                           ("daa_fluid", "wave", "geometry"),
                           "boundary-element DAA fluid (PWA, VMA, DAA1, DAA2, CDAA2, DAA2d)",
-                          ("pressure_table", "describe_variables")),
+                          ("pressure_table", "array_only", "describe_variables")),
     "sph_shell": UnitKind("sph_shell", "structure", "sph_shell/slave.py",
                           ("sph_shell", "meshless", "geometry"),
                           "SPH Mindlin-Reissner shell (total Lagrangian, elastic/elastoplastic)",
-                          ("supports", "describe_variables")),
+                          ("supports", "array_only", "describe_variables")),
 }
 
 
 class BuildError(RuntimeError):
     """An FMU could not be built; the message names the unit and the cause."""
+
+
+#: build config ``array_only = "auto"`` (the default) builds an FMU array-only (contract 1.5: its
+#: per-item fields declared by their packed and memory channels alone, no Real variable per value)
+#: above this many items (points of a structure, cells of a fluid): its model description then
+#: stays a few kB instead of ~3.6 kB per item (36 MB, a ~1 s parse here). At or below it the
+#: fields keep one FMI Real per value, so small FMUs stay inspectable by any FMI tool.
+ARRAY_ONLY_ABOVE = 10_000
+
+
+def resolve_array_only(kind: UnitKind, mesh: SurfaceMesh, value) -> bool:
+    """Whether an FMU of ``kind`` on ``mesh`` is built array-only: config ``array_only`` = true,
+    false or "auto" (above :data:`ARRAY_ONLY_ABOVE` items); BuildError naming the key otherwise."""
+    if value not in (True, False, "auto"):
+        raise BuildError(f"unit {kind.name!r}: config.array_only: expected true, false or \"auto\", "
+                         f"got {value!r}")
+    n = mesh.n_points if kind.role == "structure" else mesh.n_cells
+    return value is True or (value == "auto" and n > ARRAY_ONLY_ABOVE)
 
 
 def _source_files(kind: UnitKind) -> list[Path]:
@@ -96,6 +114,7 @@ def build_fmu(kind_name: str, mesh: SurfaceMesh, cache_dir, *, config: dict | No
         raise BuildError(f"unit {kind_name!r} has no FMI slave in this installation "
                          f"({kind.slave} is missing)")
     config = dict(config or {})
+    config["array_only"] = resolve_array_only(kind, mesh, config.get("array_only", "auto"))
     d = digest(kind, mesh, config)
     ident = f"undex_{kind.name}_{d[:10]}"
     cache_dir = Path(cache_dir)

@@ -79,23 +79,35 @@ class UnitSlave(ChannelsMixin, LifecycleMixin, XmlMixin, Fmi2Slave):
         reals = [prm for prm in self.parameters if prm.kind == "Real"]
         size = sum(f.size(n) for f in names) + len(reals)
         self.store = np.zeros(size)
-        self._defs = []  # (name, causality, variability, unit, description)
+        #: contract 1.5: the per-item fields have no Real variables, only their channels (build
+        #: option ``array_only``, fmus/build.py); they sit in the store after the Real variables
+        self.array_only = bool(self.config.get("array_only", False))
+        self._defs = []  # (name, causality, variability, unit, description) of the Real variables
+        self.param_index = {}
+        self.other = {prm.name: prm.start for prm in self.parameters if prm.kind != "Real"}
         pos = 0
-        for f in names:
+
+        def place(f, declare):
             k = f.size(n)
             view = self.store[pos:pos + k]
             self.fields[f.name] = (view.reshape(n, 3) if f.shape == "vector" else
                                    view.reshape(3, 3) if f.shape == "tensor" else view)
-            for vname in contract.variable_names(f, n):
-                self._defs.append((vname, f.causality, f.variability, f.unit, f.description))
-            pos += k
-        self.param_index = {}
-        self.other = {prm.name: prm.start for prm in self.parameters if prm.kind != "Real"}
+            if declare:
+                for vname in contract.variable_names(f, n):
+                    self._defs.append((vname, f.causality, f.variability, f.unit, f.description))
+            return pos + k
+
+        for f in names:
+            if not (self.array_only and f.per_item):
+                pos = place(f, True)
         for prm in reals:
             self.param_index[prm.name] = pos
             self.store[pos] = prm.start
             self._defs.append((prm.name, "parameter", "fixed", prm.unit, prm.description))
             pos += 1
+        for f in names:
+            if self.array_only and f.per_item:
+                pos = place(f, False)
         for name, value in self.field_defaults.items():
             if name in self.fields:
                 self.fields[name][...] = value
@@ -104,8 +116,9 @@ class UnitSlave(ChannelsMixin, LifecycleMixin, XmlMixin, Fmi2Slave):
         # The Real variables (value reference = store index, the first len(_defs) references) are
         # served by get_real/set_real from the store; their pythonfmu objects are needed only for the
         # model description, so they are created in to_xml (build time), not at every instantiation
-        # (one Python object per variable). The other variables follow at their final references.
-        vr = len(self._defs)
+        # (one Python object per variable). The other variables follow at their final references
+        # (after the whole store: array-only fields occupy store indices beyond the Reals).
+        vr = size
         for prm in self.parameters:
             if prm.kind == "Real":
                 continue

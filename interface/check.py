@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
 
-from .contract import MEMORY_PREFIX, ROLES, Field, memory_names, packable, packed_name, variable_names
+from .contract import (MEMORY_PREFIX, ROLES, Field, channel_kind, first_name, max_items, memory_names,
+                       packable, packed_name, variable_names)
 
 _NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)(?:,(\d+))?\])?$")
 
@@ -26,6 +27,8 @@ class Report:
     warnings: list[str] = field(default_factory=list)
     n_items: int | None = None
     can_save_state: bool = False
+    #: fields declared by their channels alone, without Real variables (contract 1.5)
+    array_only: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -201,7 +204,7 @@ def _check_field(f: Field, n: int, var: dict, rep: Report) -> None:
 
 
 def _check_packed(spec, n: int, var: dict, rep: Report) -> set[str]:
-    """Check the optional packed channels (contract 1.2); returns the names that are ones."""
+    """Check the optional packed channels (contract 1.2, 1.5); returns the names that are ones."""
     names = set()
     for f in spec.fields:
         name = packed_name(f)
@@ -211,18 +214,18 @@ def _check_packed(spec, n: int, var: dict, rep: Report) -> set[str]:
         names.add(name)
         if not packable(f):
             rep.errors.append(f"'{name}': field '{f.name}' cannot have a packed channel "
-                              "(only time-varying per-item inputs and outputs)")
-        elif variable_names(f, n)[0] not in var:
-            rep.errors.append(f"'{name}': packed channel of field '{f.name}', which the FMU does not have")
-        elif v["type"] != "String" or v["causality"] != f.causality or v["variability"] != "discrete":
-            rep.errors.append(f"'{name}' must be a String with causality '{f.causality}' and "
-                              f"variability 'discrete' (found {v['type']}, '{v['causality']}', "
+                              "(only per-item fields)")
+            continue
+        caus, vary = channel_kind(f)
+        if v["type"] != "String" or v["causality"] != caus or v["variability"] != vary:
+            rep.errors.append(f"'{name}' must be a String with causality '{caus}' and "
+                              f"variability '{vary}' (found {v['type']}, '{v['causality']}', "
                               f"'{v['variability']}')")
     return names
 
 
 def _check_memory(spec, n: int, var: dict, rep: Report) -> set[str]:
-    """Check the optional memory channels (contract 1.3); returns the names that are parts of one."""
+    """Check the optional memory channels (contract 1.3, 1.5); returns the names that are parts of one."""
     names = set()
     fields = {f.name: f for f in spec.fields}
     for name in var:
@@ -241,23 +244,24 @@ def _check_memory(spec, n: int, var: dict, rep: Report) -> set[str]:
             continue
         if not packable(f):
             rep.errors.append(f"'{present[0]}': field '{f.name}' cannot have a memory channel "
-                              "(only time-varying per-item inputs and outputs)")
-            continue
-        if variable_names(f, n)[0] not in var:
-            rep.errors.append(f"'{present[0]}': memory channel of field '{f.name}', which the FMU "
-                              "does not have")
+                              "(only per-item fields)")
             continue
         missing = [nm for nm in mv if nm not in var]
         if missing:
             rep.errors.append(f"memory channel of field '{f.name}' is incomplete: no "
                               + ", ".join(f"'{m}'" for m in missing))
+        caus, vary = channel_kind(f)
         for nm in present:
             v = var[nm]
-            if v["type"] != "Integer" or v["causality"] != f.causality or v["variability"] != "discrete":
-                rep.errors.append(f"'{nm}' must be an Integer with causality '{f.causality}' and "
-                                  f"variability 'discrete' (found {v['type']}, '{v['causality']}', "
+            if v["type"] != "Integer" or v["causality"] != caus or v["variability"] != vary:
+                rep.errors.append(f"'{nm}' must be an Integer with causality '{caus}' and "
+                                  f"variability '{vary}' (found {v['type']}, '{v['causality']}', "
                                   f"'{v['variability']}')")
     return names
+
+
+def _has_channel(f: Field, var: dict) -> bool:
+    return packable(f) and (packed_name(f) in var or any(nm in var for nm in memory_names(f)))
 
 
 def _check_portability(root, rep: Report) -> None:
@@ -326,18 +330,35 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
         rep.errors.append(f"'{spec.count}' has start value {cnt['start']!r}, expected an integer")
         return rep
     rep.n_items = n
-    if not 1 <= n <= len(var):
-        rep.errors.append(f"'{spec.count}' is {n}, expected 1 to the number of variables ({len(var)})")
+    # a per-item field is declared by its Real variables, or (1.5) by its channels alone
+    reals = {f.name for f in spec.fields if first_name(f) in var}
+    rep.array_only = [f.name for f in spec.fields if f.name not in reals and _has_channel(f, var)]
+    limit = max_items(spec) if rep.array_only else len(var)
+    if not 1 <= n <= limit:
+        rep.errors.append(f"'{spec.count}' is {n}, expected 1 to " + (
+            f"{limit} (8 bytes per value of a field in one memory channel's 32-bit size)"
+            if rep.array_only else f"the number of variables ({len(var)})"))
         return rep
     for f in spec.fields:
-        first = variable_names(f, n)[0]
-        if f.required or first in var:
+        if f.name in reals:
             _check_field(f, n, var, rep)
+        elif f.name in rep.array_only:
+            if packed_name(f) not in var:
+                rep.errors.append(f"field '{f.name}' has no Real variables, so it needs its packed "
+                                  f"channel '{packed_name(f)}' (array-only fields, contract 1.5)")
+        elif f.required:
+            _check_field(f, n, var, rep)
+            if f.per_item:
+                rep.errors[-1] += f" nor its packed channel '{packed_name(f)}'"
     for group in spec.one_of:
-        if not any(variable_names(spec.field(g), n)[0] in var for g in group):
+        if not any(g in reals or g in rep.array_only for g in group):
             rep.errors.append("needs at least one of the inputs "
-                              + " or ".join(f"'{variable_names(spec.field(g), n)[0]}'"
-                                            for g in group))
+                              + " or ".join(f"'{first_name(spec.field(g))}'" for g in group)
+                              + " (or their packed channels)")
+    if rep.array_only:
+        rep.warnings.append("array-only fields (contract 1.5): " + ", ".join(rep.array_only)
+                            + ": no Real variables, a host moves them through their packed (or "
+                            "memory) channels; hosts of contract 1.4 or older cannot use this FMU")
     packed = _check_packed(spec, n, var, rep) | _check_memory(spec, n, var, rep)
     known = {f.name for f in spec.fields}
     for name, v in var.items():

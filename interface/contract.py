@@ -14,7 +14,8 @@ Conventions (both roles)
 * Unit normals point **from the structure into the fluid**. Pressure is positive in compression. The force
   of a pressure p on a wet area A with normal n is ``f = -p*A*n``. A normal velocity ``v.n > 0`` moves the
   wall into the fluid.
-* Geometry is exposed as outputs of variability ``constant`` (readable right after instantiation).
+* Geometry is exposed as outputs of variability ``constant`` (readable right after instantiation),
+  or array-only (1.5, below) through channels readable from initialization mode on.
 * Packed channels (1.2, optional): a String variable ``packed.<field>`` carries a whole continuous
   field in one FMI call (see :func:`pack`); FMI 2.0 has no array or binary type, and a per-scalar
   transfer through pythonfmu costs several times more per value than a packed one
@@ -26,6 +27,11 @@ Conventions (both roles)
 * Diagnostics (1.4, optional): a structure's rotary-inertia factor, stable sub-step, rotary
   frequency shift and sub-step count, a fluid's 6 x 6 rigid-body added mass (``tensor`` fields);
   the master reports those an FMU has and omits the others.
+* Array-only fields (1.5, optional): a per-item field may be declared by its channels alone, with
+  no Real variables ``name[i,k]`` (:func:`channel_kind`): its packed channel is then required, its
+  memory channel optional. The channels of the constant and fixed fields (geometry, ``m_area``)
+  are calculated parameters of variability ``fixed``, readable from initialization mode on. A
+  mesh-sized FMU so keeps a model description of a few kB instead of ~3.6 kB per item.
 """
 from __future__ import annotations
 
@@ -33,11 +39,12 @@ import binascii
 import sys
 from dataclasses import dataclass, field
 
-__all__ = ["Field", "Role", "ROLES", "STRUCTURE", "FLUID", "variable_names", "layout_names",
+__all__ = ["Field", "Role", "ROLES", "STRUCTURE", "FLUID", "variable_names", "first_name", "layout_names",
            "UNITS", "CONTRACT_VERSION", "packed_name", "packable", "pack", "unpack", "memory_names",
-           "split_address", "join_address", "parse_bounds", "bounds_problem"]
+           "split_address", "join_address", "parse_bounds", "bounds_problem", "channel_kind",
+           "MAX_ARRAY_BYTES", "max_items"]
 
-CONTRACT_VERSION = "1.4"
+CONTRACT_VERSION = "1.5"
 
 #: SI unit definitions used by the contract: name -> exponents (kg, m, s).
 UNITS = {
@@ -213,6 +220,12 @@ def variable_names(f: Field, n: int) -> list[str]:
     return [f"{f.name}[{i},{k}]" for i in range(1, n + 1) for k in (1, 2, 3)]
 
 
+def first_name(f: Field) -> str:
+    """The first structured FMI name of field ``f`` (``u[1,1]``, ``p[1]``, ``E_kin``), without
+    building the whole list (:func:`variable_names`)."""
+    return {"scalar": f.name, "item": f"{f.name}[1]"}.get(f.shape, f"{f.name}[1,1]")
+
+
 def layout_names(role: Role, fields: list[str], n: int) -> dict[str, list[str]]:
     """Names of each listed field of ``role`` for ``n`` items."""
     return {name: variable_names(role.field(name), n) for name in fields}
@@ -229,8 +242,34 @@ def packed_name(f: Field) -> str:
 
 
 def packable(f: Field) -> bool:
-    """Fields that may have a packed channel: per-item inputs and outputs that change in time."""
-    return f.per_item > 0 and f.causality in ("input", "output") and f.variability == "continuous"
+    """Fields that may have a packed (1.2) and a memory (1.3) channel: every per-item field
+    (contract 1.5; up to 1.4 only the time-varying inputs and outputs)."""
+    return f.per_item > 0
+
+
+def channel_kind(f: Field) -> tuple[str, str]:
+    """(causality, variability) of the channel variables of the per-item field ``f``.
+
+    A time-varying input or output: the field's causality, variability ``discrete`` (1.2, 1.3).
+    A constant output (geometry) or a fixed calculated parameter (``m_area``): causality
+    ``calculatedParameter``, variability ``fixed`` (1.5) -- FMI 2.0 allows no ``constant`` variable
+    without a start value, and a buffer address or the text of a mesh-sized field cannot be one.
+    Such a channel is readable from ``fmi2EnterInitializationMode`` on (a ``fixed`` field's values
+    are final after ``fmi2ExitInitializationMode``) and its buffer stays valid and unchanged until
+    ``fmi2Terminate`` or ``fmi2FreeInstance``."""
+    if f.variability == "continuous":
+        return f.causality, "discrete"
+    return "calculatedParameter", "fixed"
+
+
+#: largest byte size of one field's array (a memory channel's ``size`` is a 32-bit fmi2Integer)
+MAX_ARRAY_BYTES = 2**31 - 1
+
+
+def max_items(role: Role) -> int:
+    """Largest item count of an FMU of ``role`` with array-only fields: 8 bytes x the values of its
+    widest per-item field must fit in a memory channel's size (:data:`MAX_ARRAY_BYTES`)."""
+    return MAX_ARRAY_BYTES // (8 * max(f.per_item for f in role.fields))
 
 
 def pack(values) -> str:

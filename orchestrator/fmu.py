@@ -367,41 +367,54 @@ class Unit:
         except ValueError:
             raise UnitInputError(f"{self.label}: '{self.role.count}' has start value "
                                  f"{count.start!r}, expected an integer") from None
-        if not 1 <= self.n <= len(self.vars):
-            raise UnitInputError(f"{self.label}: '{self.role.count}' = {self.n}, expected 1 to the "
-                                 f"number of variables ({len(self.vars)})")
+        arrays = any(contract.packable(f) and contract.first_name(f) not in self.vars and (
+            contract.packed_name(f) in self.vars or contract.memory_names(f)[0] in self.vars)
+            for f in self.role.fields)
+        limit = contract.max_items(self.role) if arrays else len(self.vars)
+        if not 1 <= self.n <= limit:       # before any buffer of n items is allocated
+            raise UnitInputError(f"{self.label}: '{self.role.count}' = {self.n}, expected 1 to " + (
+                f"{limit} (array-only fields: 8 bytes a value in a 32-bit size)" if arrays
+                else f"the number of variables ({len(self.vars)})"))
         self.fields: dict[str, np.ndarray] = {}
         self._vr: dict[str, ctypes.Array] = {}
-        for f in self.role.fields:
-            names = contract.variable_names(f, self.n)
-            if names[0] not in self.vars:
-                continue
-            missing = next((nm for nm in names if nm not in self.vars), None)
-            if missing is not None:     # the checker names every violation; this is the first
-                raise UnitInputError(f"{self.label}: field '{f.name}' has no variable '{missing}' "
-                                     f"(check the FMU with: undex check {self.path} --role {role})")
-            vrs = [self.vars[nm].valueReference for nm in names]
-            self._vr[f.name] = (ctypes.c_uint * len(vrs))(*vrs)
-            buf = np.zeros(len(vrs))
-            self.fields[f.name] = (buf.reshape(self.n, 3) if f.shape == "vector" else
-                                   buf.reshape(3, 3) if f.shape == "tensor" else buf)
         self._packed: dict[str, ctypes.Array] = {}
         self._memory: dict[str, tuple] = {}
+        #: fields without Real variables, moved by their channels alone (contract 1.5)
+        self.array_only: list[str] = []
+        has = lambda nm, typ, caus: (nm in self.vars and self.vars[nm].type == typ     # noqa: E731
+                                     and self.vars[nm].causality == caus)
         for f in self.role.fields:
-            if f.name not in self.fields or not contract.packable(f):
+            caus = contract.channel_kind(f)[0] if contract.packable(f) else None
+            packed = caus is not None and has(contract.packed_name(f), "String", caus)
+            memory = caus is not None and all(has(nm, "Integer", caus) for nm in contract.memory_names(f))
+            reals = contract.first_name(f) in self.vars
+            if not (reals or packed or memory):
                 continue
-            mv = [self.vars.get(nm) for nm in contract.memory_names(f)]
-            if channels == "memory" and all(v is not None and v.type == "Integer"
-                                            and v.causality == f.causality for v in mv):
-                vrs = (ctypes.c_uint * 3)(*(v.valueReference for v in mv))
-                buf = self.fields[f.name]
+            if not reals:
+                self.array_only.append(f.name)
+            if reals:
+                names = contract.variable_names(f, self.n)
+                missing = next((nm for nm in names if nm not in self.vars), None)
+                if missing is not None:     # the checker names every violation; this is the first
+                    raise UnitInputError(f"{self.label}: field '{f.name}' has no variable '{missing}' "
+                                         f"(check the FMU with: undex check {self.path} --role {role})")
+                vrs = [self.vars[nm].valueReference for nm in names]
+                self._vr[f.name] = (ctypes.c_uint * len(vrs))(*vrs)
+            buf = np.zeros(f.size(self.n))
+            self.fields[f.name] = (buf.reshape(self.n, 3) if f.shape == "vector" else
+                                   buf.reshape(3, 3) if f.shape == "tensor" else buf)
+            # the fastest channel within the cap ``channels``; a field without Real variables uses
+            # its slowest (packed, else memory) when the cap is below everything it offers
+            use_memory = memory and (channels == "memory" or not (reals or packed))
+            use_packed = packed and not use_memory and (channels != "real" or not reals)
+            if use_memory:
+                vrs = [self.vars[nm].valueReference for nm in contract.memory_names(f)]
                 # an input: the address and size of our buffer, which never moves
                 where = (ctypes.c_int * 3)(*contract.split_address(buf.ctypes.data), buf.nbytes)
-                self._memory[f.name] = (tuple(vrs), tuple(where), f.causality)
-                continue
-            pv = self.vars.get(contract.packed_name(f))
-            if channels != "real" and pv is not None and pv.type == "String" and pv.causality == f.causality:
-                self._packed[f.name] = (ctypes.c_uint * 1)(pv.valueReference)
+                self._memory[f.name] = (tuple(vrs), tuple(where),
+                                        "input" if f.causality == "input" else "output")
+            elif use_packed:
+                self._packed[f.name] = (ctypes.c_uint * 1)(self.vars[contract.packed_name(f)].valueReference)
         self._groups: dict = {}
         self._text = (ctypes.c_char_p * 1)()
         self.step_timeout, self.init_timeout = step_timeout, init_timeout

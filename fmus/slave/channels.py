@@ -5,15 +5,15 @@ from __future__ import annotations
 import ctypes
 
 import numpy as np
-from pythonfmu import Fmi2Variability, Integer, String
-from pythonfmu.enums import Fmi2Status
+from pythonfmu import Integer, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 try:  # inside a built FMU the contract is bundled in the private package
     from .. import interface_contract as contract
 except ImportError:  # in the source tree
     from interface import contract
 
-from .xml import CAUSALITY
+from .xml import CAUSALITY, VARIABILITY
 
 
 class ChannelsMixin:
@@ -22,18 +22,23 @@ class ChannelsMixin:
 
     def _add_channels(self, names, vr: int) -> int:
         """Declare the channels of the contract fields ``names`` from value reference ``vr`` on;
-        the next free value reference."""
+        the next free value reference. Per-item builds: the time-varying fields' channels;
+        array-only builds (contract 1.5): every per-item field's, the constant and fixed ones as
+        calculated parameters (``contract.channel_kind``)."""
+        names = [f for f in names if contract.packable(f)
+                 and (self.array_only or f.variability == "continuous")]
         # packed channels (contract 1.2): one String per time-varying field, the whole field in one
         # FMI call; an input's start value is "" (= unchanged, the Real start values)
         self._packed = {}
         for f in names:
-            if not contract.packable(f):
-                continue
             self._packed[vr] = (f, self.fields[f.name].reshape(-1))
             inp = f.causality == "input"
+            caus, initial = contract.channel_kind(f)[0], None
+            if caus == "calculatedParameter":
+                initial = Fmi2Initial.calculated
             self._place(vr, String(
-                contract.packed_name(f), causality=CAUSALITY[f.causality],
-                variability=Fmi2Variability.discrete, start="" if inp else None,
+                contract.packed_name(f), causality=CAUSALITY[caus], initial=initial,
+                variability=VARIABILITY[contract.channel_kind(f)[1]], start="" if inp else None,
                 description=f"all of {f.name} in one value: float64 little-endian as hex text",
                 getter=(lambda v=vr: self.get_string([v])[0]),
                 setter=(lambda x, v=vr: self.set_string([v], [x])) if inp else None))
@@ -44,10 +49,10 @@ class ChannelsMixin:
         self._memory = {}            # vr -> (field name, part 0..2)
         self._mem_in, self._mem_out = {}, {}    # input: field -> [lo, hi, size]; output: vr -> value
         for f in names:
-            if not contract.packable(f):
-                continue
             view = self.fields[f.name]
             inp = f.causality == "input"
+            caus, vary = contract.channel_kind(f)
+            initial = Fmi2Initial.calculated if caus == "calculatedParameter" else None
             if inp:
                 self._mem_in[f.name] = [0, 0, 0]
             where = ("the low 32 bits of the address of", "the high 32 bits of the address of",
@@ -58,7 +63,7 @@ class ChannelsMixin:
                 if not inp:
                     self._mem_out[vr] = where_out[part]
                 self._place(vr, Integer(
-                    vname, causality=CAUSALITY[f.causality], variability=Fmi2Variability.discrete,
+                    vname, causality=CAUSALITY[caus], variability=VARIABILITY[vary], initial=initial,
                     start=0 if inp else None,
                     description=f"{where[part]} a float64 buffer holding all of {f.name}",
                     getter=(lambda v=vr: self.get_integer([v])[0]),

@@ -18,7 +18,8 @@ CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
              "parameter": Fmi2Causality.parameter,
              "calculatedParameter": Fmi2Causality.calculatedParameter}
 VARIABILITY = {"constant": Fmi2Variability.constant, "continuous": Fmi2Variability.continuous,
-               "fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable}
+               "fixed": Fmi2Variability.fixed, "tunable": Fmi2Variability.tunable,
+               "discrete": Fmi2Variability.discrete}
 
 
 class XmlMixin:
