@@ -332,7 +332,17 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
     rep.n_items = n
     # a per-item field is declared by its Real variables, or (1.5) by its channels alone
     reals = {f.name for f in spec.fields if first_name(f) in var}
-    rep.array_only = [f.name for f in spec.fields if f.name not in reals and _has_channel(f, var)]
+    channel_only = [f.name for f in spec.fields if f.name not in reals and _has_channel(f, var)]
+    # all or nothing: an FMU with any per-item Real variables declares every per-item field so
+    # (a field of channels only there is most likely a misnamed or missing family of Reals)
+    mixed = any(spec.field(name).per_item for name in reals)
+    rep.array_only = [] if mixed else channel_only
+    for name in channel_only if mixed else ():
+        rep.errors.append(f"'{packed_name(spec.field(name))}' (or its memory channel): field "
+                          f"'{name}' has channels but no Real variables (missing variable "
+                          f"'{first_name(spec.field(name))}'), while the FMU declares "
+                          "other per-item fields by Real variables (array-only fields, "
+                          "contract 1.5, are all or nothing)")
     limit = max_items(spec) if rep.array_only else len(var)
     if not 1 <= n <= limit:
         rep.errors.append(f"'{spec.count}' is {n}, expected 1 to " + (
@@ -346,12 +356,12 @@ def check_model_description(root, role: str, path: str = "<fmu>") -> Report:
             if packed_name(f) not in var:
                 rep.errors.append(f"field '{f.name}' has no Real variables, so it needs its packed "
                                   f"channel '{packed_name(f)}' (array-only fields, contract 1.5)")
-        elif f.required:
+        elif f.required and f.name not in channel_only:
             _check_field(f, n, var, rep)
-            if f.per_item:
+            if f.per_item and not mixed:
                 rep.errors[-1] += f" nor its packed channel '{packed_name(f)}'"
     for group in spec.one_of:
-        if not any(g in reals or g in rep.array_only for g in group):
+        if not any(g in reals or g in channel_only for g in group):
             rep.errors.append("needs at least one of the inputs "
                               + " or ".join(f"'{first_name(spec.field(g))}'" for g in group)
                               + " (or their packed channels)")

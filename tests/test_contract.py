@@ -97,7 +97,10 @@ CASES = {
                                                                                  'causality="output"')),
                          "'packed.f' must be a String with causality 'input'"),
     "packed constant field": (lambda x: x.replace('name="packed.u"', 'name="packed.x0"'),
-                              "field 'x0' cannot have a packed channel"),
+                              "'packed.x0' must be a String with causality 'calculatedParameter' "
+                              "and variability 'fixed' (found String, 'output', 'discrete')"),
+    "packed scalar field": (lambda x: x.replace('name="packed.u"', 'name="packed.E_kin"'),
+                            "field 'E_kin' cannot have a packed channel (only per-item fields)"),
     "memory as real": (lambda x: x.replace(_sv(x, "memory.u.size").group(0),
                                            _sv(x, "memory.u.size").group(0).replace("<Integer", "<Real")),
                        "'memory.u.size' must be an Integer with causality 'output'"),
@@ -327,3 +330,112 @@ def test_case_channels_option(tmp_path):
         path = tmp_path / "c.toml"
         path.write_text(base.replace("[coupling]", "[coupling]\n" + extra, 1))
         assert load_case(path).coupling.channels == want
+
+
+# --- contract 1.5: array-only fields ---------------------------------------------------------------
+@pytest.fixture(scope="module")
+def array_only(fmu_cache):
+    """The ``ours`` pair built array-only (config.array_only = true): no Real per mesh value."""
+    mesh = plate(1.0, 1.0, 3, 2, normal=(-1.0, 0.0, 0.0))
+    return {"structure": build_fmu("rigid_body", mesh, fmu_cache, config={"array_only": True}),
+            "fluid": build_fmu("plane_wave", mesh, fmu_cache, config={"array_only": True})}
+
+
+def test_array_only_fmus_conform_and_declare_no_mesh_reals(array_only):
+    """An array-only build passes the checker (which names its array-only fields) and fmpy's
+    validation, and declares no Real variable of a per-item field: the geometry (x0, n0, area /
+    xc, nc, area) and m_area only as fixed calculated-parameter channels."""
+    want = {"structure": ["x0", "n0", "area", "u", "v", "p", "f", "m_area"],
+            "fluid": ["xc", "nc", "area", "u", "v", "un", "vn", "p", "p_inc", "p_sca"]}
+    for role, path in array_only.items():
+        rep = check_fmu(path, role)
+        assert rep.ok, rep.text()
+        assert rep.array_only == want[role]
+        assert any("array-only fields (contract 1.5)" in w for w in rep.warnings)
+        assert validate_fmu(str(path)) == []
+        xml = zipfile.ZipFile(path).read("modelDescription.xml").decode()
+        assert not re.search(r'name="(x0|xc|u|p|area)\[', xml)
+        geo = _sv(xml, "packed.area").group(0)
+        assert 'causality="calculatedParameter"' in geo and 'variability="fixed"' in geo
+
+
+def test_array_only_pair_gives_bit_identical_results(ours, array_only):
+    """The master couples an array-only pair exactly as the per-item one: the same geometry and
+    the same histories bit for bit, by every [coupling] channels setting (an array-only field has
+    no Real variables: under channels = "real" it goes by its packed channel)."""
+    from orchestrator.master import Master
+    runs = {}
+    for kind, pair in (("per-item", ours), ("array-only", array_only)):
+        for channels in ("memory", "real"):
+            m = Master(Unit(pair["structure"], "structure", name="s", channels=channels),
+                       Unit(pair["fluid"], "fluid", name="f", channels=channels), loads="conservative")
+            m.setup({"surface_density": 20.0}, {"P0": 1e6, "theta": 1e-4}, 0.0)
+            want = {"per-item": channels, "array-only": "packed" if channels == "real" else channels}[kind]
+            assert m.structure.channel("x0") == ("real" if kind == "per-item" else want)
+            assert m.structure.channel("f") == m.fluid.channel("p") == want
+            hist = [np.concatenate([m.xs.ravel(), m.ns.ravel(), m.As, m.xf.ravel(), m.nf.ravel(), m.Af,
+                                    m.structure.get("m_area")])]
+            for _ in range(20):
+                m.step(2e-6)
+                hist.append(np.concatenate([m.p_f, m.u_s.ravel(), m.v_s.ravel()]))
+            runs[kind, channels] = hist
+            m.close()
+    ref = runs["per-item", "real"]
+    assert np.abs(ref[-1]).max() > 1e5 and np.abs(ref[0]).max() > 0.1      # loaded, real geometry
+    for key, hist in runs.items():
+        assert all(np.array_equal(a, b) for a, b in zip(hist, ref)), key
+
+
+def _drop(names):
+    return lambda x: re.sub(r'<ScalarVariable name="(%s)".*?</ScalarVariable>'
+                            % "|".join(map(re.escape, names)), "", x, flags=re.S)
+
+
+ARRAY_CASES = {
+    "no packed channel": (_drop(["packed.x0"]),
+                          "field 'x0' has no Real variables, so it needs its packed channel 'packed.x0'"),
+    "neither": (_drop(["packed.n0", "memory.n0.base.lo", "memory.n0.base.hi", "memory.n0.size"]),
+                "missing variable 'n0[1,1]' (field 'n0', 36 variables expected) nor its packed "
+                "channel 'packed.n0'"),
+    "geometry as output": (lambda x: x.replace(_sv(x, "memory.area.size").group(0),
+                                               _sv(x, "memory.area.size").group(0).replace(
+                                                   'causality="calculatedParameter"', 'causality="output"')),
+                           "'memory.area.size' must be an Integer with causality 'calculatedParameter' "
+                           "and variability 'fixed'"),
+    "mixed": (lambda x: x.replace(_sv(x, "packed.u").group(0), _sv(x, "packed.u").group(0) + "".join(
+        _sv(x, "packed.u").group(0).replace('name="packed.u"', f'name="u[{i},{k}]"').replace(
+            "<String", '<Real unit="m"').replace(re.search(r'valueReference="(\d+)"', _sv(x, "packed.u").group(0)).group(0),
+                                      f'valueReference="{90000 + 3 * i + k}"')
+        for i in range(1, 13) for k in (1, 2, 3))),
+              "field 'v' has channels but no Real variables (missing variable 'v[1,1]'), while the FMU "
+              "declares other per-item"),
+    "count too large": (lambda x: re.sub(r'(name="n_points".*?start=")(\d+)"', r'\g<1>99999999"', x,
+                                         flags=re.S),
+                        "'n_points' is 99999999, expected 1 to 89478485 (8 bytes per value"),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(ARRAY_CASES))
+def test_check_rejects_broken_array_only_fmus(array_only, tmp_path, kind):
+    edit, expected = ARRAY_CASES[kind]
+    bad = _mutated(array_only["structure"], tmp_path / f"bad_{kind.replace(' ', '_')}.fmu", edit)
+    rep = check_fmu(bad, "structure")
+    assert not rep.ok and any(expected in e for e in rep.errors), rep.text()
+    if kind != "no packed channel":       # the command line once (a subprocess: ~1 s)
+        return
+    out = subprocess.run([sys.executable, "-m", "orchestrator", "check", str(bad), "--role",
+                          "structure"], capture_output=True, text=True)
+    assert out.returncode == 2 and expected in out.stdout and "Traceback" not in out.stderr
+
+
+def test_array_only_build_option(fmu_cache):
+    """config.array_only: "auto" builds array-only above fmus.build.ARRAY_ONLY_ABOVE items only;
+    anything but true, false or "auto" is a BuildError naming the key."""
+    from fmus.build import ARRAY_ONLY_ABOVE, UNITS, BuildError, resolve_array_only
+    kind, mesh = UNITS["rigid_body"], plate(1.0, 1.0, 3, 2, normal=(-1.0, 0.0, 0.0))
+    assert resolve_array_only(kind, mesh, "auto") is False and resolve_array_only(kind, mesh, True)
+    big = plate(1.0, 1.0, 100, 100, normal=(-1.0, 0.0, 0.0))      # 10,201 points, 10,000 cells
+    assert big.n_points > ARRAY_ONLY_ABOVE >= big.n_cells
+    assert resolve_array_only(kind, big, "auto") and not resolve_array_only(UNITS["plane_wave"], big, "auto")
+    with pytest.raises(BuildError, match=r"config.array_only: expected true, false or \"auto\", got 'yes'"):
+        build_fmu("rigid_body", mesh, fmu_cache, config={"array_only": "yes"})

@@ -75,7 +75,12 @@ class ChannelsMixin:
         out = []
         for vr in vrs:
             hit = self._packed.get(vr)
-            out.append(contract.pack(hit[1]) if hit is not None else super().get_string([vr])[0])
+            if hit is None:
+                out.append(super().get_string([vr])[0])
+            elif getattr(self, "_writing_xml", False) and hit[0].causality == "input":
+                out.append("")             # the start value the contract gives a packed input
+            else:
+                out.append(contract.pack(hit[1]))
         return out
 
     def set_string(self, vrs, values):

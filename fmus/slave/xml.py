@@ -66,7 +66,13 @@ class XmlMixin:
         step = float(f"{step:.2g}")
         stop = float(f"{max(1, round(stop / step)) * step:.6g}")     # a whole number of steps
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=stop, step_size=step)
-        root = super().to_xml(model_options)
+        # pythonfmu writes an input's current value as its start value; a packed input's start
+        # is "" (unchanged) by the contract, not the field's zeros as hex text (MBs on a big mesh)
+        self._writing_xml = True
+        try:
+            root = super().to_xml(model_options)
+        finally:
+            self._writing_xml = False
         units = sorted({u for (_n, _c, _v, u, _d) in self._defs})
         ud = Element("UnitDefinitions")
         for u in units:

@@ -4,6 +4,8 @@ Run from the repository root:
     python tests/benchmarks/bench_hull.py inproc [--k K ...] [--steps N]
     python tests/benchmarks/bench_hull.py fmu [--k K ...] [--steps N] [--operator dense|fast]
     python tests/benchmarks/bench_hull.py mdparse [--k K] [--points N]
+    python tests/benchmarks/bench_hull.py setup [--k K ...] [--steps N] [--array-only auto|true|false]
+    python tests/benchmarks/bench_hull.py run [--k K] [--operator dense|fast] [--fast-modes M] [--end T]
 
 The meshes are the shipped ``hull_demo`` case's with both element sizes multiplied by K (K = 1:
 the full 201,136 particles / 49,434 panels; K = 3.17: ~20,000 / ~5,000). Every phase prints its
@@ -24,6 +26,17 @@ twice: the first run compiles the shell's kernels and assembles the fluid operat
 for later runs), the second is timed phase by phase.
 With ``--operator fast`` the fluid gets ``operator = "fast"`` (refused while daa_fluid has no
 such parameter). The sizes ratio between two K's gives the growth exponent of every phase.
+
+``setup`` builds the shell FMU at size K (``config.array_only``: "auto" = array-only above
+10,000 items, fmus/build.py), and times its model description (size, parse by the master), the
+contract check, instantiation (the embedded interpreter, the FMU's modules), the shell's set-up
+(``fmi2ExitInitializationMode``: neighbours, MLS operators, stable dt) and N steps under a uniform
+pressure, with the FMU in this process (peak RSS includes it). The fluid FMU is built and
+checked only (its set-up is the boundary-element operator's: bench_daa.py, bench_fast_fluid.py).
+
+``run`` runs the ``hull_demo`` case itself at size K end to end with ``run_case`` (builds,
+checks, set-up, steps, recording, post-processing; ``--end`` s of response) and prints the
+wall time of every phase and the peak RSS.
 
 ``mdparse`` writes the shell FMU's model description for N points (default the full case's
 201,136) after the layout of the one built at size K (same fields, attributes and order; names,
@@ -234,6 +247,87 @@ def fmu(k: float, steps: int, operator: str) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def setup(k: float, steps: int, array_only) -> None:
+    from fmus.build import build_fmu
+    from orchestrator import fmu as fmu_module
+    from orchestrator.units import check_units
+
+    print(f"\nK = {k:g} (shell FMU set-up, array_only = {array_only!r})")
+    cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
+    ms, mf = meshes(k)
+    spec = case_spec()
+    paths = {}
+    for role, unit, mesh in (("structure", "sph_shell", ms), ("fluid", "daa_fluid", mf)):
+        with Phase(f"{role} FMU build (or reuse)", k):
+            paths[role] = build_fmu(unit, mesh, cache, config={"array_only": array_only})
+        with zipfile.ZipFile(paths[role]) as z:
+            xml = z.getinfo("modelDescription.xml").file_size
+        with Phase(f"{role} modelDescription parse", k):
+            md = fmu_module.read_model_info(paths[role])
+        print(f"    {paths[role].name}: {paths[role].stat().st_size / 1e6:.1f} MB, "
+              f"modelDescription.xml {xml / 1e6:.3f} MB, {len(md.variables)} variables")
+        with Phase(f"{role} contract check", k):
+            check_units({role: paths[role]}, cache=None)
+    unit = fmu_module.Unit(paths["structure"], "structure", name="structure")
+    try:
+        with Phase("shell instantiate + parameters", k):
+            unit.instantiate(spec["structure"]["parameters"])
+        with Phase("shell geometry read (x0, n0, area)", k):
+            geo = [unit.get(name).copy() for name in ("x0", "n0", "area")]
+        print(f"    channels: {', '.join(f'{n} {unit.channel(n)}' for n in ('x0', 'u', 'p'))}; "
+              f"wet area {geo[2].sum():.1f} m2")
+        with Phase("shell set-up (exitInitialization)", k):
+            unit.initialize()
+        dt = spec["coupling"]["dt"]
+        unit.set("p", np.full(unit.n, 1.0e5))
+        unit.do_step(0.0, dt)                         # the kernels' first call (compiled or cached)
+        with Phase(f"shell {steps} steps (FMU)", k) as ph:
+            for i in range(steps):
+                unit.set("p", np.full(unit.n, 1.0e5))
+                unit.do_step((i + 1) * dt, dt)
+                unit.get_many(("u", "v"))
+        print(f"    per communication step {ph.wall / steps * 1e3:.1f} ms wall, "
+              f"{ph.cpu / steps * 1e3:.1f} ms cpu; max |u| {np.abs(unit.get('u')).max():.3e} m")
+    finally:
+        unit.close()
+
+
+def run(k: float, operator: str, modes: int, end: float | None) -> None:
+    """The hull_demo case at element sizes x k through ``run_case``, phase by phase."""
+    from orchestrator.case import load_case
+    from orchestrator.run import run_case
+
+    text = CASE.read_text()
+    spec = case_spec()
+    for role in ("structure", "fluid"):
+        size = spec[role]["mesh"]["element_size"]
+        text = text.replace(f"element_size = {size!r}", f"element_size = {size * k!r}", 1)
+    text = text.replace('operator = "fast"', f'operator = "{operator}", fast_modes = {modes}')
+    if end is not None:
+        text = text.replace("end = 2.0e-3", f"end = {end!r}")
+        text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
+    tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
+    try:
+        (tmp / "case.toml").write_text(text)
+        print(f"\nK = {k:g}: hull_demo end to end, operator {operator}"
+              + (f" ({modes} modes)" if operator == "fast" else ""))
+        with Phase("run_case (end to end)", k):
+            case = load_case(tmp / "case.toml", output_dir=tmp / "out")
+            summ = run_case(case, plots=True, progress=False)
+        t = summ["timers"]
+        print(f"    status {summ['status']}: {summ['message']}; {summ['steps']} steps")
+        print(f"    build + checks {summ['build_time']:9.2f} s")
+        for key in ("setup", "fluid", "structure", "mapping", "exchange", "output"):
+            print(f"    {key:<14} {t[key]:9.2f} s")
+        loop = sum(t[key] for key in ("fluid", "structure", "mapping", "exchange", "output"))
+        print(f"    post (viewer files, plots) and the rest {summ['wall_time'] - t['setup'] - loop:9.2f} s"
+              f"  (wall_time {summ['wall_time']:.2f} s after the build)")
+        size = sum(p.stat().st_size for p in (tmp / "out").iterdir() if p.is_file())
+        print(f"    output folder {size / 1e6:.1f} MB; peak RSS {rss_gb():.2f} GB")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def synthetic_model_description(src, n: int, out) -> tuple[int, int]:
     """Write ``out`` (an archive with only modelDescription.xml): the structure model description
     of FMU ``src`` rewritten for ``n`` points. Returns (bytes, variables)."""
@@ -331,13 +425,26 @@ def exponents() -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("inproc", "fmu", "mdparse"))
+    ap.add_argument("what", choices=("inproc", "fmu", "mdparse", "setup", "run"))
     ap.add_argument("--k", type=float, nargs="+", default=[3.17],
                     help="element-size factors (1 = the shipped case)")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--operator", choices=("dense", "fast"), default="dense")
     ap.add_argument("--points", type=int, default=201_136, help="mdparse: points of the written one")
+    ap.add_argument("--array-only", default="auto", choices=("auto", "true", "false"),
+                    help="setup: the FMUs' config.array_only")
+    ap.add_argument("--fast-modes", type=int, default=100, help="run: fast_modes of operator fast")
+    ap.add_argument("--end", type=float, default=None, help="run: end time, s (default the case's)")
     a = ap.parse_args(argv)
+    if a.what == "run":
+        run(a.k[0], a.operator, a.fast_modes, a.end)
+        return 0
+    if a.what == "setup":
+        ao = {"auto": "auto", "true": True, "false": False}[a.array_only]
+        for k in a.k:
+            setup(k, a.steps, ao)
+        exponents()
+        return 0
     if a.what == "mdparse":
         mdparse(a.k[0], a.points)
         return 0
