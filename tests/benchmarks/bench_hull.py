@@ -292,10 +292,29 @@ def setup(k: float, steps: int, array_only) -> None:
         unit.close()
 
 
+def _timed(owner, name: str, key, into: dict):
+    """Wrap ``owner.name`` so that its wall time adds to ``into[key(args)]``; returns the undo."""
+    original = getattr(owner, name)
+
+    def wrapper(*a, **kw):
+        tic = time.perf_counter()
+        try:
+            return original(*a, **kw)
+        finally:
+            k = key(a)
+            into[k] = into.get(k, 0.0) + time.perf_counter() - tic
+
+    setattr(owner, name, wrapper)
+    return lambda: setattr(owner, name, original)
+
+
 def run(k: float, operator: str, modes: int, end: float | None) -> None:
-    """The hull_demo case at element sizes x k through ``run_case``, phase by phase."""
+    """The hull_demo case at element sizes x k through ``run_case`` (what ``undex run`` calls),
+    with the wall time of every phase: build, contract check, each unit's instantiation and
+    set-up, the interface maps' set-up, the time loop by part, recording, post-processing."""
+    from orchestrator import fmu as fmu_module, master as master_module, run as run_module
     from orchestrator.case import load_case
-    from orchestrator.run import run_case
+    from orchestrator.monitor import DivergenceMonitor
 
     text = CASE.read_text()
     spec = case_spec()
@@ -307,24 +326,35 @@ def run(k: float, operator: str, modes: int, end: float | None) -> None:
         text = text.replace("end = 2.0e-3", f"end = {end!r}")
         text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
     tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
+    t: dict = {}
+    undo = [_timed(run_module, "build_case", lambda a: "build (both FMUs, or reuse)", t),
+            _timed(run_module, "check_units", lambda a: "contract check", t),
+            _timed(fmu_module.Unit, "instantiate", lambda a: f"{a[0].name} instantiate", t),
+            _timed(fmu_module.Unit, "initialize", lambda a: f"{a[0].name} set-up (exitInitialization)", t),
+            _timed(master_module, "InterfaceMaps", lambda a: "mapping set-up", t),
+            _timed(DivergenceMonitor, "check", lambda a: "monitor (loop)", t),
+            _timed(run_module, "post_process", lambda a: "post (probes.csv, vtkhdf, xdmf, plots)", t)]
     try:
         (tmp / "case.toml").write_text(text)
         print(f"\nK = {k:g}: hull_demo end to end, operator {operator}"
               + (f" ({modes} modes)" if operator == "fast" else ""))
-        with Phase("run_case (end to end)", k):
+        with Phase("run_case (end to end)", k) as ph:
             case = load_case(tmp / "case.toml", output_dir=tmp / "out")
-            summ = run_case(case, plots=True, progress=False)
-        t = summ["timers"]
-        print(f"    status {summ['status']}: {summ['message']}; {summ['steps']} steps")
-        print(f"    build + checks {summ['build_time']:9.2f} s")
-        for key in ("setup", "fluid", "structure", "mapping", "exchange", "output"):
-            print(f"    {key:<14} {t[key]:9.2f} s")
-        loop = sum(t[key] for key in ("fluid", "structure", "mapping", "exchange", "output"))
-        print(f"    post (viewer files, plots) and the rest {summ['wall_time'] - t['setup'] - loop:9.2f} s"
-              f"  (wall_time {summ['wall_time']:.2f} s after the build)")
+            summ = run_module.run_case(case, plots=True, progress=False)
+        print(f"    status {summ['status']}: {summ['message']}; {summ['steps']} steps; "
+              f"peak RSS {rss_gb():.2f} GB")
+        for key, value in t.items():
+            print(f"    {key:<40} {value:9.2f} s")
+        for key in ("fluid", "structure", "mapping", "exchange", "output"):
+            name = "recording (loop)" if key == "output" else f"{key} (loop)"
+            print(f"    {name:<40} {summ['timers'][key]:9.2f} s  "
+                  f"({summ['timers'][key] / max(summ['steps'], 1) * 1e3:.1f} ms per step)")
+        print(f"    {'rest':<40} {ph.wall - sum(t.values()) - sum(summ['timers'][x] for x in ('fluid', 'structure', 'mapping', 'exchange', 'output')):9.2f} s")
         size = sum(p.stat().st_size for p in (tmp / "out").iterdir() if p.is_file())
-        print(f"    output folder {size / 1e6:.1f} MB; peak RSS {rss_gb():.2f} GB")
+        print(f"    output folder {size / 1e6:.1f} MB")
     finally:
+        for u in undo:
+            u()
         shutil.rmtree(tmp, ignore_errors=True)
 
 
