@@ -234,6 +234,15 @@ def documentation(kind: UnitKind, model_description: bytes, names, fname: str) -
              "without it the unit runs the same equations with numpy/scipy, slower, and logs a "
              "warning when it initializes</li>" if kind.name == "sph_shell" else "")
     items = "points (particles)" if kind.role == "structure" else "elements (panels)"
+    first = contract.first_name(spec.fields[0])
+    arrays = ("" if root.find(f"ModelVariables/ScalarVariable[@name='{first}']") is not None else
+              f"""<p>Its per-item fields are <b>array-only</b> (contract 1.5): there is no Real
+variable per value (no <code>{escape(first)}</code>). Each field is one String
+<code>packed.&lt;field&gt;</code> (its float64 values, little-endian, as hexadecimal text, 16
+characters a value) and three Integers <code>memory.&lt;field&gt;.base.lo/.base.hi/.size</code>
+(a float64 buffer, for hosts that load the FMU into their own process). The geometry's channels
+are calculated parameters, readable from initialization mode on.</p>
+""")
     stop, step = de.get("stopTime", 1.0), de.get("stepSize", 1e-3)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{escape(ident)}</title>
@@ -248,7 +257,7 @@ version <b>{contract.CONTRACT_VERSION}</b> (variable names, units, frames and si
 <code>resources/{escape(ident)}_pkg/interface_contract.py</code>). Its mesh ({escape(n)} {items}) is
 baked in: <code>resources/mesh.npz</code>. SI units, one global Cartesian frame; normals point
 from the structure into the fluid; pressure is positive in compression.</p>
-
+{arrays}
 <h2>Parameters</h2>
 <p>Causality parameter, variability fixed: set them before initialization. A name with
 <code>[k]</code> is a vector of k values <code>name[1]..name[k]</code> (x, y, z).</p>

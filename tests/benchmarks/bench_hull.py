@@ -38,8 +38,9 @@ checked only (its set-up is the boundary-element operator's: bench_daa.py, bench
 checks, set-up, steps, recording, post-processing; ``--end`` s of response) and prints the
 wall time of every phase and the peak RSS.
 
-``mdparse`` writes the shell FMU's model description for N points (default the full case's
-201,136) after the layout of the one built at size K (same fields, attributes and order; names,
+``mdparse`` writes the shell FMU's model description with one Real per value (contract 1.4,
+``array_only = false``) for N points (default the full case's 201,136) after the layout of the
+one built at size K (same fields, attributes and order; names,
 value references and output indices for N points; an archive holding only that file) and times
 the master's parse (``read_model_info``) and the contract check on it, each in a fresh process
 (peak memory of its own); ``$UNDEX_MAX_MD_BYTES`` is raised to 1 GiB for them.
@@ -421,7 +422,7 @@ def mdparse(k: float, n: int) -> None:
 
     ms, _mf = meshes(k)
     cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
-    src = build_fmu("sph_shell", ms, cache)
+    src = build_fmu("sph_shell", ms, cache, config={"array_only": False})     # one Real per value
     tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
     try:
         for points in (ms.n_points, n):
