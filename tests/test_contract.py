@@ -111,16 +111,23 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("kind", sorted(CASES))
-def test_check_rejects_broken_fmus(ours, tmp_path, kind):
-    edit, expected = CASES[kind]
-    bad = _mutated(ours["structure"], tmp_path / f"bad_{kind.replace(' ', '_')}.fmu", edit)
+def _assert_refused(src, tmp_path, kind, edit, expected, *, cli=True):
+    """The structure FMU ``src`` edited by ``edit`` is refused by the checker with ``expected`` in
+    an error, and (``cli``) by ``undex check`` with exit 2 and no traceback."""
+    bad = _mutated(src, tmp_path / f"bad_{kind.replace(' ', '_')}.fmu", edit)
     rep = check_fmu(bad, "structure")
     assert not rep.ok
     assert any(expected in e for e in rep.errors), rep.text()
+    if not cli:
+        return
     out = subprocess.run([sys.executable, "-m", "orchestrator", "check", str(bad), "--role",
                           "structure"], capture_output=True, text=True)
     assert out.returncode == 2 and expected in out.stdout and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("kind", sorted(CASES))
+def test_check_rejects_broken_fmus(ours, tmp_path, kind):
+    _assert_refused(ours["structure"], tmp_path, kind, *CASES[kind])
 
 
 def test_two_fmus_in_one_process_run_their_own_code(fmu_cache):
@@ -417,15 +424,9 @@ ARRAY_CASES = {
 
 @pytest.mark.parametrize("kind", sorted(ARRAY_CASES))
 def test_check_rejects_broken_array_only_fmus(array_only, tmp_path, kind):
-    edit, expected = ARRAY_CASES[kind]
-    bad = _mutated(array_only["structure"], tmp_path / f"bad_{kind.replace(' ', '_')}.fmu", edit)
-    rep = check_fmu(bad, "structure")
-    assert not rep.ok and any(expected in e for e in rep.errors), rep.text()
-    if kind != "no packed channel":       # the command line once (a subprocess: ~1 s)
-        return
-    out = subprocess.run([sys.executable, "-m", "orchestrator", "check", str(bad), "--role",
-                          "structure"], capture_output=True, text=True)
-    assert out.returncode == 2 and expected in out.stdout and "Traceback" not in out.stderr
+    # the command line once (a subprocess: ~1 s)
+    _assert_refused(array_only["structure"], tmp_path, kind, *ARRAY_CASES[kind],
+                    cli=kind == "no packed channel")
 
 
 def test_array_only_build_option(fmu_cache):

@@ -36,7 +36,9 @@ checked only (its set-up is the boundary-element operator's: bench_daa.py, bench
 
 ``run`` runs the ``hull_demo`` case itself at size K end to end with ``run_case`` (builds,
 checks, set-up, steps, recording, post-processing; ``--end`` s of response) and prints the
-wall time of every phase and the peak RSS.
+wall time of every phase and the peak RSS. ``--fluid plane_wave`` puts the plane-wave fluid (the
+same keel loading, no boundary-element operator) on the fluid mesh: every other phase at full
+size while the fast operator's set-up is out of reach.
 
 ``mdparse`` writes the shell FMU's model description with one Real per value (contract 1.4,
 ``array_only = false``) for N points (default the full case's 201,136) after the layout of the
@@ -173,29 +175,39 @@ def inproc(k: float, steps: int) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def fmu(k: float, steps: int, operator: str) -> None:
+def build_and_check(k, ms, mf, cache, array_only) -> dict:
+    """Build (or reuse) the shell FMU on ``ms`` and the fluid FMU on ``mf`` with
+    ``config.array_only``; time the build, the master's parse and the contract check of each and
+    print their sizes. {role: FMU path}."""
     from fmus.build import build_fmu
     from orchestrator import fmu as fmu_module
-    from orchestrator.case import load_case
-    from orchestrator.monitor import DivergenceMonitor
-    from orchestrator.run import run_case
     from orchestrator.units import check_units
 
-    print(f"\nK = {k:g} (FMUs, operator {operator})")
-    cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
-    ms, mf = meshes(k)
     paths = {}
     for role, unit, mesh in (("structure", "sph_shell", ms), ("fluid", "daa_fluid", mf)):
-        with Phase(f"{role} FMU build (or reuse)", k) as ph:
-            paths[role] = build_fmu(unit, mesh, cache)
+        with Phase(f"{role} FMU build (or reuse)", k):
+            paths[role] = build_fmu(unit, mesh, cache, config={"array_only": array_only})
         with zipfile.ZipFile(paths[role]) as z:
             xml = z.getinfo("modelDescription.xml").file_size
         with Phase(f"{role} modelDescription parse", k):
             md = fmu_module.read_model_info(paths[role])
         print(f"    {paths[role].name}: {paths[role].stat().st_size / 1e6:.1f} MB, "
-              f"modelDescription.xml {xml / 1e6:.1f} MB, {len(md.variables)} variables")
-    with Phase("contract check (both)", k):
-        check_units(paths, cache=None)
+              f"modelDescription.xml {xml / 1e6:.3f} MB, {len(md.variables)} variables")
+        with Phase(f"{role} contract check", k):
+            check_units({role: paths[role]}, cache=None)
+    return paths
+
+
+def fmu(k: float, steps: int, operator: str) -> None:
+    from orchestrator import fmu as fmu_module
+    from orchestrator.case import load_case
+    from orchestrator.monitor import DivergenceMonitor
+    from orchestrator.run import run_case
+
+    print(f"\nK = {k:g} (FMUs, operator {operator})")
+    cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
+    ms, mf = meshes(k)
+    paths = build_and_check(k, ms, mf, cache, "auto")
     spec = case_spec()
     text = CASE.read_text()
     if operator == "dense":
@@ -249,26 +261,13 @@ def fmu(k: float, steps: int, operator: str) -> None:
 
 
 def setup(k: float, steps: int, array_only) -> None:
-    from fmus.build import build_fmu
     from orchestrator import fmu as fmu_module
-    from orchestrator.units import check_units
 
     print(f"\nK = {k:g} (shell FMU set-up, array_only = {array_only!r})")
     cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
     ms, mf = meshes(k)
     spec = case_spec()
-    paths = {}
-    for role, unit, mesh in (("structure", "sph_shell", ms), ("fluid", "daa_fluid", mf)):
-        with Phase(f"{role} FMU build (or reuse)", k):
-            paths[role] = build_fmu(unit, mesh, cache, config={"array_only": array_only})
-        with zipfile.ZipFile(paths[role]) as z:
-            xml = z.getinfo("modelDescription.xml").file_size
-        with Phase(f"{role} modelDescription parse", k):
-            md = fmu_module.read_model_info(paths[role])
-        print(f"    {paths[role].name}: {paths[role].stat().st_size / 1e6:.1f} MB, "
-              f"modelDescription.xml {xml / 1e6:.3f} MB, {len(md.variables)} variables")
-        with Phase(f"{role} contract check", k):
-            check_units({role: paths[role]}, cache=None)
+    paths = build_and_check(k, ms, mf, cache, array_only)
     unit = fmu_module.Unit(paths["structure"], "structure", name="structure")
     try:
         with Phase("shell instantiate + parameters", k):
@@ -309,7 +308,13 @@ def _timed(owner, name: str, key, into: dict):
     return lambda: setattr(owner, name, original)
 
 
-def run(k: float, operator: str, modes: int, end: float | None) -> None:
+#: ``run --fluid plane_wave``: the plane-wave approximation (no boundary-element operator) with the
+#: case's keel loading: 10.1 MPa, theta 0.69 ms, moving up through the keel point at t = 0
+PLANE_WAVE = ('parameters = { rho = 1026.0, c = 1500.0, P0 = 10.1e6, theta = 0.69e-3, '
+              'direction = [0.0, 0.0, 1.0], standoff = [0.0, 0.0, -3.5], t0 = 0.0 }\n')
+
+
+def run(k: float, operator: str, modes: int, end: float | None, fluid: str = "daa_fluid") -> None:
     """The hull_demo case at element sizes x k through ``run_case`` (what ``undex run`` calls),
     with the wall time of every phase: build, contract check, each unit's instantiation and
     set-up, the interface maps' set-up, the time loop by part, recording, post-processing."""
@@ -323,6 +328,9 @@ def run(k: float, operator: str, modes: int, end: float | None) -> None:
         size = spec[role]["mesh"]["element_size"]
         text = text.replace(f"element_size = {size!r}", f"element_size = {size * k!r}", 1)
     text = text.replace('operator = "fast"', f'operator = "{operator}", fast_modes = {modes}')
+    if fluid == "plane_wave":     # every phase but the boundary-element operator, at any size
+        text = re.sub(r'unit = "daa_fluid"\nmesh = (.*)\nparameters = .*\n',
+                      lambda m: f'unit = "plane_wave"\nmesh = {m.group(1)}\n' + PLANE_WAVE, text)
     if end is not None:
         text = text.replace("end = 2.0e-3", f"end = {end!r}")
         text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
@@ -337,8 +345,8 @@ def run(k: float, operator: str, modes: int, end: float | None) -> None:
             _timed(run_module, "post_process", lambda a: "post (probes.csv, vtkhdf, xdmf, plots)", t)]
     try:
         (tmp / "case.toml").write_text(text)
-        print(f"\nK = {k:g}: hull_demo end to end, operator {operator}"
-              + (f" ({modes} modes)" if operator == "fast" else ""))
+        print(f"\nK = {k:g}: hull_demo end to end, " + ("fluid plane_wave" if fluid == "plane_wave" else
+              f"operator {operator}" + (f" ({modes} modes)" if operator == "fast" else "")))
         with Phase("run_case (end to end)", k) as ph:
             case = load_case(tmp / "case.toml", output_dir=tmp / "out")
             summ = run_module.run_case(case, plots=True, progress=False)
@@ -466,9 +474,11 @@ def main(argv=None) -> int:
                     help="setup: the FMUs' config.array_only")
     ap.add_argument("--fast-modes", type=int, default=100, help="run: fast_modes of operator fast")
     ap.add_argument("--end", type=float, default=None, help="run: end time, s (default the case's)")
+    ap.add_argument("--fluid", choices=("daa_fluid", "plane_wave"), default="daa_fluid",
+                    help="run: plane_wave replaces the boundary elements (all other phases at any K)")
     a = ap.parse_args(argv)
     if a.what == "run":
-        run(a.k[0], a.operator, a.fast_modes, a.end)
+        run(a.k[0], a.operator, a.fast_modes, a.end, a.fluid)
         return 0
     if a.what == "setup":
         ao = {"auto": "auto", "true": True, "false": False}[a.array_only]
