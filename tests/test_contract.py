@@ -366,6 +366,35 @@ def test_array_only_fmus_conform_and_declare_no_mesh_reals(array_only):
         assert 'causality="calculatedParameter"' in geo and 'variability="fixed"' in geo
 
 
+def test_array_only_geometry_reads_with_plain_fmi_calls(array_only, tmp_path):
+    """Another host needs nothing of ours: fmpy's own FMU2Slave reads the array-only geometry in
+    initialization mode with one fmi2GetString (contract.unpack: float64 as hex text), and it is
+    the mesh baked into the FMU."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    path = array_only["structure"]
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    n = int(next(v.start for v in md.modelVariables if v.name == "n_points"))
+    with np.load(zipfile.ZipFile(path).open("resources/mesh.npz")) as mesh:
+        points = mesh["points"]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "u")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="plain")
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        text = fmu.getString([vr["packed.x0"]])[0]
+        x0 = np.frombuffer(contract.unpack(text, 3 * n, "packed.x0")).reshape(n, 3)
+        assert n == len(points) and np.array_equal(x0, points)
+    finally:     # as Unit.close: pythonfmu's interpreter state released before the unloading
+        from orchestrator.fmu import release_pythonfmu_state
+        fmu.terminate()
+        fmu.fmi2FreeInstance(fmu.component)
+        release_pythonfmu_state(fmu)
+        fmu.freeLibrary()
+
+
 def test_array_only_pair_gives_bit_identical_results(ours, array_only):
     """The master couples an array-only pair exactly as the per-item one: the same geometry and
     the same histories bit for bit, by every [coupling] channels setting (an array-only field has
