@@ -7,6 +7,8 @@ through preallocated numpy buffers by the fastest channel the FMU offers for the
     address and size, and one memory copy (the FMU is loaded into this process by fmpy);
   * a packed channel (contract 1.2): one ``fmi2GetString``/``fmi2SetString`` of the whole field;
   * the Real variables: one ``fmi2GetReal``/``fmi2SetReal`` of the whole field.
+A field of an array-only FMU (contract 1.5) has no Real variables: it goes by its memory or
+packed channel whatever ``channels`` says, and so does the geometry, read in initialization mode.
 """
 from __future__ import annotations
 
@@ -341,7 +343,9 @@ class Unit:
     def __init__(self, path, role: str, *, name: str | None = None, channels: str = "memory",
                  step_timeout: float | None = None, init_timeout: float | None = None):
         """``channels``: the fastest kind of channel used where the FMU offers it, field by field:
-        "memory" (memory, else packed, else Real), "packed" (packed, else Real) or "real".
+        "memory" (memory, else packed, else Real), "packed" (packed, else Real) or "real"; a
+        field without Real variables (array-only, contract 1.5) below that cap takes its packed
+        channel, else its memory channel.
         ``step_timeout`` / ``init_timeout`` (s, None = no limit): longest doStep / instantiation
         or initialization call; past it the unit is abandoned with UnitTimeout. These calls run in
         a worker thread, so a stop request (``STOP``) ends the wait within STOP_GRACE s."""
@@ -572,7 +576,7 @@ class Unit:
 
     def value_references(self, field: str) -> list[int]:
         """Value references of the Real variables of contract field ``field``, in contract
-        (item-major) order."""
+        (item-major) order (KeyError for a field in :attr:`array_only`, which has none)."""
         return list(self._vr[field])
 
     def get(self, field: str) -> np.ndarray:
