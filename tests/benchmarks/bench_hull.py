@@ -24,8 +24,8 @@ count), parses and checks them, and runs N communication steps through the maste
 own timers: set-up, fluid, structure, mapping, exchange, output, plus the divergence monitor),
 twice: the first run compiles the shell's kernels and assembles the fluid operator (both cached
 for later runs), the second is timed phase by phase.
-With ``--operator fast`` the fluid gets ``operator = "fast"`` (refused while daa_fluid has no
-such parameter). The sizes ratio between two K's gives the growth exponent of every phase.
+With ``--operator fast`` the fluid gets ``operator = "fast"`` (its set-up is the fast operator's:
+hours at 50,000 panels today, docs/bem.md §8). The sizes ratio between two K's gives the growth exponent of every phase.
 
 ``setup`` builds the shell FMU at size K (``config.array_only``: "auto" = array-only above
 10,000 items, fmus/build.py), and times its model description (size, parse by the master), the
