@@ -4,6 +4,8 @@ Run from the repository root:
     python tests/benchmarks/bench_hull.py inproc [--k K ...] [--steps N]
     python tests/benchmarks/bench_hull.py fmu [--k K ...] [--steps N] [--operator dense|fast]
     python tests/benchmarks/bench_hull.py mdparse [--k K] [--points N]
+    python tests/benchmarks/bench_hull.py setup [--k K ...] [--steps N] [--array-only auto|true|false]
+    python tests/benchmarks/bench_hull.py run [--k K] [--operator dense|fast] [--fast-modes M] [--end T]
 
 The meshes are the shipped ``hull_demo`` case's with both element sizes multiplied by K (K = 1:
 the full 201,136 particles / 49,434 panels; K = 3.17: ~20,000 / ~5,000). Every phase prints its
@@ -22,11 +24,25 @@ count), parses and checks them, and runs N communication steps through the maste
 own timers: set-up, fluid, structure, mapping, exchange, output, plus the divergence monitor),
 twice: the first run compiles the shell's kernels and assembles the fluid operator (both cached
 for later runs), the second is timed phase by phase.
-With ``--operator fast`` the fluid gets ``operator = "fast"`` (refused while daa_fluid has no
-such parameter). The sizes ratio between two K's gives the growth exponent of every phase.
+With ``--operator fast`` the fluid gets ``operator = "fast"`` (its set-up is the fast operator's:
+hours at 50,000 panels today, docs/bem.md §8). The sizes ratio between two K's gives the growth exponent of every phase.
 
-``mdparse`` writes the shell FMU's model description for N points (default the full case's
-201,136) after the layout of the one built at size K (same fields, attributes and order; names,
+``setup`` builds the shell FMU at size K (``config.array_only``: "auto" = array-only above
+10,000 items, fmus/build.py), and times its model description (size, parse by the master), the
+contract check, instantiation (the embedded interpreter, the FMU's modules), the shell's set-up
+(``fmi2ExitInitializationMode``: neighbours, MLS operators, stable dt) and N steps under a uniform
+pressure, with the FMU in this process (peak RSS includes it). The fluid FMU is built and
+checked only (its set-up is the boundary-element operator's: bench_daa.py, bench_fast_fluid.py).
+
+``run`` runs the ``hull_demo`` case itself at size K end to end with ``run_case`` (builds,
+checks, set-up, steps, recording, post-processing; ``--end`` s of response) and prints the
+wall time of every phase and the peak RSS. ``--fluid plane_wave`` puts the plane-wave fluid (the
+same keel loading, no boundary-element operator) on the fluid mesh: every other phase at full
+size while the fast operator's set-up is out of reach.
+
+``mdparse`` writes the shell FMU's model description with one Real per value (contract 1.4,
+``array_only = false``) for N points (default the full case's 201,136) after the layout of the
+one built at size K (same fields, attributes and order; names,
 value references and output indices for N points; an archive holding only that file) and times
 the master's parse (``read_model_info``) and the contract check on it, each in a fresh process
 (peak memory of its own); ``$UNDEX_MAX_MD_BYTES`` is raised to 1 GiB for them.
@@ -159,29 +175,39 @@ def inproc(k: float, steps: int) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def fmu(k: float, steps: int, operator: str) -> None:
+def build_and_check(k, ms, mf, cache, array_only) -> dict:
+    """Build (or reuse) the shell FMU on ``ms`` and the fluid FMU on ``mf`` with
+    ``config.array_only``; time the build, the master's parse and the contract check of each and
+    print their sizes. {role: FMU path}."""
     from fmus.build import build_fmu
     from orchestrator import fmu as fmu_module
-    from orchestrator.case import load_case
-    from orchestrator.monitor import DivergenceMonitor
-    from orchestrator.run import run_case
     from orchestrator.units import check_units
 
-    print(f"\nK = {k:g} (FMUs, operator {operator})")
-    cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
-    ms, mf = meshes(k)
     paths = {}
     for role, unit, mesh in (("structure", "sph_shell", ms), ("fluid", "daa_fluid", mf)):
-        with Phase(f"{role} FMU build (or reuse)", k) as ph:
-            paths[role] = build_fmu(unit, mesh, cache)
+        with Phase(f"{role} FMU build (or reuse)", k):
+            paths[role] = build_fmu(unit, mesh, cache, config={"array_only": array_only})
         with zipfile.ZipFile(paths[role]) as z:
             xml = z.getinfo("modelDescription.xml").file_size
         with Phase(f"{role} modelDescription parse", k):
             md = fmu_module.read_model_info(paths[role])
         print(f"    {paths[role].name}: {paths[role].stat().st_size / 1e6:.1f} MB, "
-              f"modelDescription.xml {xml / 1e6:.1f} MB, {len(md.variables)} variables")
-    with Phase("contract check (both)", k):
-        check_units(paths, cache=None)
+              f"modelDescription.xml {xml / 1e6:.3f} MB, {len(md.variables)} variables")
+        with Phase(f"{role} contract check", k):
+            check_units({role: paths[role]}, cache=None)
+    return paths
+
+
+def fmu(k: float, steps: int, operator: str) -> None:
+    from orchestrator import fmu as fmu_module
+    from orchestrator.case import load_case
+    from orchestrator.monitor import DivergenceMonitor
+    from orchestrator.run import run_case
+
+    print(f"\nK = {k:g} (FMUs, operator {operator})")
+    cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
+    ms, mf = meshes(k)
+    paths = build_and_check(k, ms, mf, cache, "auto")
     spec = case_spec()
     text = CASE.read_text()
     if operator == "dense":
@@ -231,6 +257,113 @@ def fmu(k: float, steps: int, operator: str) -> None:
         print(f"    (these are wall times; the run took {ph.cpu:.1f} s CPU in {ph.wall:.1f} s wall)")
     finally:
         DivergenceMonitor.check = check
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def setup(k: float, steps: int, array_only) -> None:
+    from orchestrator import fmu as fmu_module
+
+    print(f"\nK = {k:g} (shell FMU set-up, array_only = {array_only!r})")
+    cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
+    ms, mf = meshes(k)
+    spec = case_spec()
+    paths = build_and_check(k, ms, mf, cache, array_only)
+    unit = fmu_module.Unit(paths["structure"], "structure", name="structure")
+    try:
+        with Phase("shell instantiate + parameters", k):
+            unit.instantiate(spec["structure"]["parameters"])
+        with Phase("shell geometry read (x0, n0, area)", k):
+            geo = [unit.get(name).copy() for name in ("x0", "n0", "area")]
+        print(f"    channels: {', '.join(f'{n} {unit.channel(n)}' for n in ('x0', 'u', 'p'))}; "
+              f"wet area {geo[2].sum():.1f} m2")
+        with Phase("shell set-up (exitInitialization)", k):
+            unit.initialize()
+        dt = spec["coupling"]["dt"]
+        unit.set("p", np.full(unit.n, 1.0e5))
+        unit.do_step(0.0, dt)                         # the kernels' first call (compiled or cached)
+        with Phase(f"shell {steps} steps (FMU)", k) as ph:
+            for i in range(steps):
+                unit.set("p", np.full(unit.n, 1.0e5))
+                unit.do_step((i + 1) * dt, dt)
+                unit.get_many(("u", "v"))
+        print(f"    per communication step {ph.wall / steps * 1e3:.1f} ms wall, "
+              f"{ph.cpu / steps * 1e3:.1f} ms cpu; max |u| {np.abs(unit.get('u')).max():.3e} m")
+    finally:
+        unit.close()
+
+
+def _timed(owner, name: str, key, into: dict):
+    """Wrap ``owner.name`` so that its wall time adds to ``into[key(args)]``; returns the undo."""
+    original = getattr(owner, name)
+
+    def wrapper(*a, **kw):
+        tic = time.perf_counter()
+        try:
+            return original(*a, **kw)
+        finally:
+            k = key(a)
+            into[k] = into.get(k, 0.0) + time.perf_counter() - tic
+
+    setattr(owner, name, wrapper)
+    return lambda: setattr(owner, name, original)
+
+
+#: ``run --fluid plane_wave``: the plane-wave approximation (no boundary-element operator) with the
+#: case's keel loading: 10.1 MPa, theta 0.69 ms, moving up through the keel point at t = 0
+PLANE_WAVE = ('parameters = { rho = 1026.0, c = 1500.0, P0 = 10.1e6, theta = 0.69e-3, '
+              'direction = [0.0, 0.0, 1.0], standoff = [0.0, 0.0, -3.5], t0 = 0.0 }\n')
+
+
+def run(k: float, operator: str, modes: int, end: float | None, fluid: str = "daa_fluid") -> None:
+    """The hull_demo case at element sizes x k through ``run_case`` (what ``undex run`` calls),
+    with the wall time of every phase: build, contract check, each unit's instantiation and
+    set-up, the interface maps' set-up, the time loop by part, recording, post-processing."""
+    from orchestrator import fmu as fmu_module, master as master_module, run as run_module
+    from orchestrator.case import load_case
+    from orchestrator.monitor import DivergenceMonitor
+
+    text = CASE.read_text()
+    spec = case_spec()
+    for role in ("structure", "fluid"):
+        size = spec[role]["mesh"]["element_size"]
+        text = text.replace(f"element_size = {size!r}", f"element_size = {size * k!r}", 1)
+    text = text.replace('operator = "fast"', f'operator = "{operator}", fast_modes = {modes}')
+    if fluid == "plane_wave":     # every phase but the boundary-element operator, at any size
+        text = re.sub(r'unit = "daa_fluid"\nmesh = (.*)\nparameters = .*\n',
+                      lambda m: f'unit = "plane_wave"\nmesh = {m.group(1)}\n' + PLANE_WAVE, text)
+    if end is not None:
+        text = text.replace("end = 2.0e-3", f"end = {end!r}")
+        text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
+    tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
+    t: dict = {}
+    undo = [_timed(run_module, "build_case", lambda a: "build (both FMUs, or reuse)", t),
+            _timed(run_module, "check_units", lambda a: "contract check", t),
+            _timed(fmu_module.Unit, "instantiate", lambda a: f"{a[0].name} instantiate", t),
+            _timed(fmu_module.Unit, "initialize", lambda a: f"{a[0].name} set-up (exitInitialization)", t),
+            _timed(master_module, "InterfaceMaps", lambda a: "mapping set-up", t),
+            _timed(DivergenceMonitor, "check", lambda a: "monitor (loop)", t),
+            _timed(run_module, "post_process", lambda a: "post (probes.csv, vtkhdf, xdmf, plots)", t)]
+    try:
+        (tmp / "case.toml").write_text(text)
+        print(f"\nK = {k:g}: hull_demo end to end, " + ("fluid plane_wave" if fluid == "plane_wave" else
+              f"operator {operator}" + (f" ({modes} modes)" if operator == "fast" else "")))
+        with Phase("run_case (end to end)", k) as ph:
+            case = load_case(tmp / "case.toml", output_dir=tmp / "out")
+            summ = run_module.run_case(case, plots=True, progress=False)
+        print(f"    status {summ['status']}: {summ['message']}; {summ['steps']} steps; "
+              f"peak RSS {rss_gb():.2f} GB")
+        for key, value in t.items():
+            print(f"    {key:<40} {value:9.2f} s")
+        for key in ("fluid", "structure", "mapping", "exchange", "output"):
+            name = "recording (loop)" if key == "output" else f"{key} (loop)"
+            print(f"    {name:<40} {summ['timers'][key]:9.2f} s  "
+                  f"({summ['timers'][key] / max(summ['steps'], 1) * 1e3:.1f} ms per step)")
+        print(f"    {'rest':<40} {ph.wall - sum(t.values()) - sum(summ['timers'][x] for x in ('fluid', 'structure', 'mapping', 'exchange', 'output')):9.2f} s")
+        size = sum(p.stat().st_size for p in (tmp / "out").iterdir() if p.is_file())
+        print(f"    output folder {size / 1e6:.1f} MB")
+    finally:
+        for u in undo:
+            u()
         shutil.rmtree(tmp, ignore_errors=True)
 
 
@@ -297,7 +430,7 @@ def mdparse(k: float, n: int) -> None:
 
     ms, _mf = meshes(k)
     cache = Path(os.environ.get("UNDEX_CACHE", fmu_module.default_cache()))
-    src = build_fmu("sph_shell", ms, cache)
+    src = build_fmu("sph_shell", ms, cache, config={"array_only": False})     # one Real per value
     tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
     try:
         for points in (ms.n_points, n):
@@ -331,13 +464,28 @@ def exponents() -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("inproc", "fmu", "mdparse"))
+    ap.add_argument("what", choices=("inproc", "fmu", "mdparse", "setup", "run"))
     ap.add_argument("--k", type=float, nargs="+", default=[3.17],
                     help="element-size factors (1 = the shipped case)")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--operator", choices=("dense", "fast"), default="dense")
     ap.add_argument("--points", type=int, default=201_136, help="mdparse: points of the written one")
+    ap.add_argument("--array-only", default="auto", choices=("auto", "true", "false"),
+                    help="setup: the FMUs' config.array_only")
+    ap.add_argument("--fast-modes", type=int, default=100, help="run: fast_modes of operator fast")
+    ap.add_argument("--end", type=float, default=None, help="run: end time, s (default the case's)")
+    ap.add_argument("--fluid", choices=("daa_fluid", "plane_wave"), default="daa_fluid",
+                    help="run: plane_wave replaces the boundary elements (all other phases at any K)")
     a = ap.parse_args(argv)
+    if a.what == "run":
+        run(a.k[0], a.operator, a.fast_modes, a.end, a.fluid)
+        return 0
+    if a.what == "setup":
+        ao = {"auto": "auto", "true": True, "false": False}[a.array_only]
+        for k in a.k:
+            setup(k, a.steps, ao)
+        exponents()
+        return 0
     if a.what == "mdparse":
         mdparse(a.k[0], a.points)
         return 0
