@@ -81,7 +81,9 @@ class DAAFluid:
     Attributes after ``initialize``/``step`` (values at the current time ``t``): ``p`` total pressure
     (m,) Pa (incident + scattered, floored at cavitation if enabled), ``p_inc``, ``p_sca`` (m,) Pa,
     ``cavitating`` (m,) bool, ``work`` J (cumulative work of the fluid pressure on the structure,
-    sum int -p A v.n dt, trapezoidal in p with the velocity v(t) given for each step).
+    -sum_steps sum_j A_j p_j(t + dt) [x_j(t + dt) - x_j(t)]: the step's output, the load held over the
+    step, times the increment of the wall's normal position x = u_n + (tau - t) v_n as it was given,
+    from one step end to the next, so a change of u_n between steps counts; docs/coupling.md §3.1).
     Geometry (after ``assemble``): ``centroids`` (m,3), ``normals`` (m,3), ``areas`` (m,), ``curvature``
     (m,) 1/m, ``depth`` (m,) m. ``order`` the order's name (an alias resolved), ``_order`` its strategy
     (orders.py). Cost per sub-step in dense N x N mat-vecs: daa1/daa2 two, daa2d four, cdaa2 eight,
@@ -213,7 +215,8 @@ class DAAFluid:
         p_inc, ui, xi_i = self._incident(float(t0))
         st = {"t": float(t0), "work": 0.0, "proj": {},
               "us_end": -ui, "xi_end": -xi_i,                   # scattered input at the last step end
-              "imp_end": self._sampler.impulse(float(t0)), "xii_end": xi_i}   # incident integrals
+              "imp_end": self._sampler.impulse(float(t0)), "xii_end": xi_i,   # incident integrals
+              "x_end": np.zeros(m)}                             # wall position u.n at the last step end
         self._order.init_state(st, m)
         self._state = st
         p_sca = self._order.scattered(st["us_end"], st["xi_end"], np.zeros(m))
@@ -276,12 +279,15 @@ class DAAFluid:
         st["imp_end"], st["xii_end"] = imp, xi_i
         xi_end = un + dt * vn - xi_i
         dudt = (us_end - st["us_end"]) / dt if order.needs_rate else None   # backward difference
-        p_prev = self.p
         p_sca = order.scattered(us_end, xi_end, dudt)
         st["us_end"], st["xi_end"] = us_end, xi_end
         st["t"] = t + dt
         self._set_outputs(pinc_end, p_sca)
-        st["work"] += -float(np.sum(self.areas * vn * 0.5 * (p_prev + self.p))) * dt
+        # work: the held output p(t + dt) on the wall's displacement since the last step end (the
+        # given u_n may differ from that end, x_end, e.g. under a predictor; docs/coupling.md §3.1)
+        x_end = un + dt * vn
+        st["work"] -= float(np.dot(self.areas * self.p, x_end - st["x_end"]))
+        st["x_end"] = x_end
         self.work = st["work"]
         return self
 

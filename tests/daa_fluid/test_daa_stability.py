@@ -225,18 +225,25 @@ def test_cavitation_floor_and_flags():
 
 
 def test_work_of_pressure_on_moving_body():
-    """PWA, no wave yet, sphere translating at V: p = rho c V n.e, so the work rate is
-    -rho c V^2 sum A (n.e)^2 exactly (after the first step, whose trapezoid starts from p = 0)."""
+    """PWA, no wave yet, sphere translating at V: p = rho c V n.e from the first step on, so the work
+    is -rho c V^2 sum A (n.e)^2 per unit time exactly (the held output times the wall's displacement
+    over each step). A displacement input that jumps between steps (as under a predictor) is counted:
+    the increments run from one step end to the next, so with random offsets s_k the work is the
+    pressure times the final end position, -rho c V sum A (n.e)^2 (s_last + dt V), to round-off."""
     mesh = sphere(1.0, 96, kind="quad")
     wave = IncidentWave.step([1.0, 0, 0], [-1.0, 0, 0], P0, t0=10.0, c=C, rho=RHO)
-    f = DAAFluid(mesh, rho=RHO, c=C, order="pwa", wave=wave).assemble().initialize(0.0)
     V = np.array([0.3, 0.0, 0.0])
     v = np.broadcast_to(V, (96, 3))
     dt, nsteps = 1e-4, 10
-    for k in range(nsteps):
-        f.step(k * dt, dt, np.zeros((96, 3)), v)
-    rate = RHO * C * 0.09 * np.sum(f.areas * f.normals[:, 0] ** 2)
-    assert f.work == pytest.approx(-rate * dt * (nsteps - 0.5), rel=1e-12)
+    offsets = {"consistent": [k * dt * V[0] for k in range(nsteps)],
+               "jumping": list(np.random.default_rng(5).uniform(-1e-3, 1e-3, nsteps))}
+    for kind, s_k in offsets.items():
+        f = DAAFluid(mesh, rho=RHO, c=C, order="pwa", wave=wave).assemble().initialize(0.0)
+        for k in range(nsteps):
+            f.step(k * dt, dt, np.broadcast_to([s_k[k], 0.0, 0.0], (96, 3)), v)
+        force = RHO * C * V[0] * np.sum(f.areas * f.normals[:, 0] ** 2)   # N, along -x
+        assert f.work == pytest.approx(-force * (s_k[-1] + dt * V[0]), rel=1e-12), kind
+    assert f.work != pytest.approx(-force * V[0] * dt * nsteps, rel=1e-3)   # the jumps mattered
 
 
 def test_bad_input_raises():
