@@ -82,7 +82,7 @@ class CouplingSpec:
     check_stability: bool = True
     channels: str = "memory"     # fastest exchange channel used where an FMU offers it (see fmu.Unit)
     step_timeout: float = 600.0  # s: longest doStep before the unit is abandoned (fmu.UnitTimeout)
-    predictor: str = "none"      # explicit structure predictor (orchestrator.coupling.explicit)
+    predictor: str = "linear"    # explicit structure predictor (orchestrator.coupling.explicit); "none" for implicit
 
 
 @dataclass(frozen=True)
@@ -487,7 +487,8 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
             raise
         raise c.err("implicit", f"{exc}") from None
     from .coupling.explicit import PREDICTORS
-    predictor = c.get("predictor", str, CouplingSpec.predictor,
+    # default: the linear predictor for explicit coupling (second order), none for implicit
+    predictor = c.get("predictor", str, CouplingSpec.predictor if scheme == "explicit" else "none",
                       check=lambda v: f"expected one of {', '.join(map(repr, PREDICTORS))}, got {v!r}"
                       if v not in PREDICTORS else "needs scheme = 'explicit'"
                       if v != "none" and scheme != "explicit" else None)

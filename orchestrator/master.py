@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .coupling.exchange import LoadMap, MotionMap
-from .coupling.explicit import SerialExplicit
+from .coupling.explicit import DEFAULT_PREDICTOR, SerialExplicit
 from .fmu import Unit, UnitError, UnitInputError
 from .mapping import InterfaceMaps
 
@@ -57,10 +57,10 @@ class Master:
 
     def __init__(self, structure: Unit, fluid: Unit, *, loads="consistent", support=1.5,
                  normal_cos_min=0.5, sequence="fluid_first", implicit=None, fluid_motion="auto",
-                 predictor="none"):
+                 predictor=None):
         """``implicit``: an :class:`orchestrator.coupling.implicit.ImplicitCoupling`, or None
-        (explicit, in ``order``, with the structure ``predictor``: "none" or "linear", see
-        :mod:`orchestrator.coupling.explicit`). ``fluid_motion``: how the motion is sent to the fluid: "normal"
+        (explicit, in ``sequence``, with the structure ``predictor``: "linear" (None: the default for
+        explicit coupling) or "none", see :mod:`orchestrator.coupling.explicit`). ``fluid_motion``: how the motion is sent to the fluid: "normal"
         (un, vn), "vector" (u, v) or "auto" (normal components when the fluid has them)."""
         if fluid_motion not in ("auto", "normal", "vector"):
             raise ValueError(f"fluid_motion: expected 'auto', 'normal' or 'vector', got {fluid_motion!r}")
@@ -69,6 +69,8 @@ class Master:
         self.implicit = implicit
         if implicit is not None:
             implicit.check(self)
+        if predictor is None:
+            predictor = "none" if implicit is not None else DEFAULT_PREDICTOR
         if implicit is not None and predictor != "none":
             raise ValueError(f"predictor = {predictor!r} is for explicit coupling (the implicit "
                              "scheme iterates from the motion at t)")

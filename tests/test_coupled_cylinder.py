@@ -96,9 +96,11 @@ def test_fluid_work_equals_structure_energy(runs, key):
     e = r["energy"]
     es = e["E_kin"] + e["E_int"]
     scale = np.abs(es).max()
-    assert np.abs(e["W_interface"] - es).max() / scale < 0.01      # measured 1.6e-4 / 7e-5
-    # the fluid unit's own (first-order) count: measured 0.33 % / 1.0 %
-    assert np.abs(e["W_fluid"] - es).max() / scale < 0.02
+    assert np.abs(e["W_interface"] - es).max() / scale < 0.01      # measured 1.5e-4 / 6.9e-5
+    # the fluid unit's own count (held p on the wall motion it was given, the default predictor's
+    # extrapolated one; second order, docs/coupling.md §3.1): measured 5.4e-4 / 2.2e-4. 2e-3 fails
+    # the former trapezoidal count (1.0e-1 / 2.5e-2 with the predictor, 3.6e-3 / 1.0e-2 without)
+    assert np.abs(e["W_fluid"] - es).max() / scale < 2e-3
 
 
 @pytest.mark.parametrize("key,axis", [("5.1", 0), ("5.2", 2)])

@@ -107,11 +107,23 @@ def test_guardrail_uses_the_predictor_limit(write_case, fmu_cache, tmp_path):
     ('predictor = "linear"\nscheme = "implicit"', "needs scheme = 'explicit'"),
 ])
 def test_bad_predictor_is_a_case_error(write_case, extra, msg):
-    text = taylor_case(M, 2e-7).replace('sequence = "fluid_first"\npredictor = "none"\n', "")
+    text = taylor_case(M, 2e-7)
     assert "predictor" not in text
     text = text.replace("[coupling]\n", f"[coupling]\n{extra}\n")
     with pytest.raises(CaseError, match=r"\[coupling\] predictor: " + msg):
         load_case(write_case(text))
+
+
+def test_linear_is_the_default_of_explicit_coupling_only(write_case):
+    """No key: "linear" for explicit coupling (second order), "none" for implicit (which refuses a
+    predictor; the in-process Master's default: test_predictor_memory_survives_a_checkpoint)."""
+    from orchestrator.coupling.explicit import DEFAULT_PREDICTOR
+
+    text = taylor_case(M, 2e-7)
+    assert "predictor" not in text and DEFAULT_PREDICTOR == "linear"
+    assert load_case(write_case(text, name="e.toml")).coupling.predictor == "linear"
+    implicit = text.replace("[coupling]\n", '[coupling]\nscheme = "implicit"\n')
+    assert load_case(write_case(implicit, name="i.toml")).coupling.predictor == "none"
 
 
 def test_predictor_memory_survives_a_checkpoint(write_case, fmu_cache, tmp_path):
@@ -127,7 +139,8 @@ def test_predictor_memory_survives_a_checkpoint(write_case, fmu_cache, tmp_path)
 
     def master():
         s, f = (Unit(paths[r], r, name=r) for r in ("structure", "fluid"))
-        m = Master(s, f, predictor="linear")
+        m = Master(s, f)                          # the default predictor, "linear"
+        assert m.scheme.predictor == "linear"
         m.setup(fmi_parameters(s, case.structure.parameters, "s"),
                 fmi_parameters(f, case.fluid.parameters, "f"))
         return m

@@ -1,8 +1,9 @@
 """Implicit coupling with rollback (constant, Aitken, IQN-ILS) and the explicit stability guardrail.
 
 The case: Taylor's plate made very light (m = 1 kg/m², ρc = 1.5e6 Pa s/m), so the explicit
-staggered scheme's dashpot number a = ρc·dt/m is 3 at dt = 2 µs: beyond the explicit limit a < 2.
-Reference: explicit at dt = 20 ns (a = 0.03). Measured (this file, 2026-12): every accelerator
+staggered scheme's dashpot number a = ρc·dt/m is 3 at dt = 2 µs: beyond the explicit limit, a < 2/3
+with the default linear predictor and a < 2 without (docs/coupling.md §3). Reference: explicit (the
+default predictor) at dt = 20 ns (a = 0.03). Measured (this file, 2026-12): every accelerator
 converges (mean iterations per step: constant ω=0.5 17.0, Aitken 10.6, IQN-ILS 5.0) and the velocity
 history matches the reference to 1.1e-4 (relative to its peak) after the first 5 steps (t > 10 µs; the
 initial jump of the wave is not resolved by a 2 µs step, which is the point of the test: the step is
@@ -37,7 +38,7 @@ parameters = {{ rho = 1000.0, c = 1500.0, P0 = 1.0e6, theta = 2.0e-4 }}
 dt = {dt!r}
 scheme = "{scheme}"
 check_stability = {check}
-implicit = {{ accelerator = "{acc}" }}
+implicit = {{ accelerator = "{acc}" }}{predictor}
 [time]
 end = 2.0e-4
 [[probes]]
@@ -53,10 +54,12 @@ OURS = ('unit = "rigid_body"\nmesh = { generator = "plate", lx = 1.0, ly = 1.0, 
         'normal = [-1.0, 0.0, 0.0] }\nparameters = { surface_density = 1.0 }')
 
 
-def _case(tmp_path, dt, scheme="explicit", acc="iqn-ils", check="true", structure=OURS, tag="c"):
+def _case(tmp_path, dt, scheme="explicit", acc="iqn-ils", check="true", structure=OURS, tag="c",
+          predictor=None):
     p = tmp_path / f"{tag}.toml"
+    line = "" if predictor is None else f'\npredictor = "{predictor}"'
     p.write_text(textwrap.dedent(CASE.format(dt=dt, scheme=scheme, acc=acc, check=check,
-                                             structure=structure)))
+                                             structure=structure, predictor=line)))
     return p
 
 
@@ -89,14 +92,22 @@ def test_implicit_converges_where_explicit_diverges(tmp_path, fmu_cache, referen
         assert s["iterations"]["max"] <= 6
 
 
-def test_explicit_beyond_the_limit_is_refused_then_diverges(tmp_path, fmu_cache):
+@pytest.mark.parametrize("predictor,limit", [(None, "0.667"), ("none", "2")])
+def test_explicit_beyond_the_limit_is_refused(tmp_path, fmu_cache, predictor, limit):
+    """The default (linear predictor) and the unpredicted scheme each name their own limit."""
     out = subprocess.run([sys.executable, "-m", "orchestrator", "run",
-                          str(_case(tmp_path, dt=2e-6, tag="refuse")), "--cache", str(fmu_cache),
-                          "--out", str(tmp_path / "o"), "--no-plots"], capture_output=True, text=True)
-    assert out.returncode == 2 and "rho*c*dt/m = 3 >= 2" in out.stderr, out.stderr
+                          str(_case(tmp_path, dt=2e-6, tag="refuse", predictor=predictor)), "--cache",
+                          str(fmu_cache), "--out", str(tmp_path / "o"), "--no-plots"],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and f"rho*c*dt/m = 3 >= {limit}" in out.stderr, out.stderr
+    assert ("with predictor = 'linear'" in out.stderr) == (predictor is None), out.stderr
     assert 'coupling.scheme = "implicit"' in out.stderr and "Traceback" not in out.stderr
-    # forced to run anyway, the explicit scheme grows without bound (amplification |1 - a| = 2):
-    # the divergence check stops it (orchestrator.monitor) long before overflow, and says so
+
+
+def test_explicit_beyond_the_limit_diverges(tmp_path, fmu_cache):
+    # forced to run anyway, the explicit scheme grows without bound (the trapezoidal rigid body with
+    # the predicted dashpot: spectral radius 1.68 at a = 3, docs/coupling.md §3.1): the divergence
+    # check stops it (orchestrator.monitor) long before overflow, and says so
     from orchestrator.monitor import DivergenceError
     with pytest.raises(DivergenceError, match=r"diverged at step \d+ .*exceeds 10 x the incident"):
         _run(tmp_path, fmu_cache, dt=2e-6, check="false", tag="forced")

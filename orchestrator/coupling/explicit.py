@@ -9,8 +9,8 @@ One communication step [t, t+dt], ``sequence="fluid_first"`` (the paper's):
 ``sequence="structure_first"``: the structure steps first with the loads at t, then the fluid with the
 motion at t+dt.
 
-``predictor="linear"``: the unit that steps second gets its input from the last two steps instead
-of the lagged value. Fluid first: the fluid gets the structure motion extrapolated, in the form a
+``predictor="linear"`` (the default; ``"none"``: the lagged value, first order): the unit that steps
+second gets its input from the last two steps instead of the lagged value. Fluid first: the fluid gets the structure motion extrapolated, in the form a
 fluid that holds its motion input over the step (velocity V, displacement U + (tau - t_n) V) needs:
 
     V = 2 v_n - v_{n-1}                     (v at t_{n+1}, second order: the dashpot rho c V)
@@ -23,7 +23,9 @@ f_s; the map is linear, so this is the map of 2 p_n - p_{n-1}).
 The corrector is the other unit's step: every prediction starts again from the actual last two
 steps, never from a previous prediction, so the fluid's displacement cannot drift from the
 structure's; the interface work is counted on the actual motion with the pressure the structure
-held. First step: the missing step -1 is taken equal to step 0 (no prediction). Stability limit:
+held (a fluid's own count must take the wall's position jump at each step start into account to
+agree: docs/coupling.md §3.1). First step: the missing step -1 is taken equal to step 0 (no
+prediction). Stability limit:
 docs/coupling.md §3.1 (a = rho c dt / m < 2 without, < 2/3 with the predictor).
 """
 from __future__ import annotations
@@ -41,12 +43,14 @@ SEQUENCES = ("fluid_first", "structure_first")
 #: none 2 (both), linear 2/3 (holding; trapezoidal 2/sqrt(3)); docs/coupling.md §3
 STABILITY_LIMIT = {"none": 2.0, "linear": 2.0 / 3.0}
 PREDICTORS = tuple(STABILITY_LIMIT)
+#: the predictor of explicit coupling when a case (or Master) names none: second order in dt
+DEFAULT_PREDICTOR = "linear"
 
 
 class SerialExplicit:
     """The staggered step of a :class:`~orchestrator.master.Master`, in ``sequence``, with ``predictor``."""
 
-    def __init__(self, sequence: str = "fluid_first", predictor: str = "none"):
+    def __init__(self, sequence: str = "fluid_first", predictor: str = DEFAULT_PREDICTOR):
         if sequence not in SEQUENCES:
             raise ValueError(f"sequence: expected one of {', '.join(SEQUENCES)}, got {sequence!r}")
         if predictor not in PREDICTORS:

@@ -19,6 +19,15 @@ area-weighted) rigid displacement of the structure along the wave.
 
 ``--cylinder-order``: the coupling error of each probe history (explicit minus implicit at the same
 step, relative to the peak) at dt = 1 us and 0.5 us, and its observed order.
+
+``--energy`` (``--end`` 5e-4 recommended, ``--dts 1e-6 5e-7 2.5e-7``): on the longitudinal cylinder,
+for predictor "none" and "linear" and implicit coupling (at the first dt only), the largest
+|W - (E_kin + E_int)| over the run relative to the peak energy for the master's interface work, the
+fluid's own W_fluid (held p times the given wall position's increments, fmus/daa_fluid/daa.py) and
+the former fluid count -sum A (p_n + p_{n+1})/2 V dt on the velocity V the fluid was given, recomputed
+from the exchange (docs/coupling.md §3.1 "Energy accounting"); and the run's wall time.
+
+    python tests/benchmarks/bench_coupling_order.py --energy --end 5e-4 --dts 1e-6 5e-7 2.5e-7
 """
 from __future__ import annotations
 
@@ -118,11 +127,69 @@ def cylinder_order(args, cache):
                     f"({math.log2(err[v, 1e-6][k] / err[v, 5e-7][k]):.2f})" for v in ("none", "linear")))
 
 
+def energy(args, cache):
+    """Work counts against the structure's energy (docs/coupling.md §3.1), longitudinal cylinder."""
+    import numpy as np
+
+    from orchestrator.master import Master
+
+    step = Master.step
+    old = {"W": 0.0, "hist": []}
+
+    def normal(v, nf):
+        return v if v.ndim == 1 else np.einsum("jk,jk->j", v, nf)
+
+    def counted_step(self, dt):       # the former fluid count, on the velocity the fluid was sent
+        p0 = self.p_f.copy()
+        v_start = normal(self.motion_map.current()[1], self.nf).copy()
+        step(self, dt)
+        if getattr(self.scheme, "predictor", "none") != "none":
+            sent = normal(self.scheme._V, self.nf)                       # 2 v_n - v_{n-1}
+        elif self.implicit is not None:
+            sent = normal(self.motion_map.current()[1], self.nf)         # the converged v(t + dt)
+        else:
+            sent = v_start                                               # v_n
+        old["W"] -= float(np.dot(self.Af * 0.5 * (p0 + self.p_f), sent)) * dt
+        old["hist"].append(old["W"])
+
+    Master.step = counted_step
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for dt in args.dts:
+                for variant in ("none", "linear") + (("implicit",) if dt == args.dts[0] else ()):
+                    old.update(W=0.0, hist=[])
+                    name = "paper_5_1_longitudinal"
+                    case = load_case(name, output_dir=Path(tmp) / f"e_{variant}_{dt}")
+                    ch = {"coupling.dt": dt, "time.end": args.end, "output.plots": False,
+                          "output.fields": False, "output.every": 1, "output.snapshots": [],
+                          "structure.mesh": {"generator": "capped_cylinder", "length": 1.2,
+                                             "radius": 0.1, "element_size": args.element_size}}
+                    if variant == "implicit":
+                        ch.update({"coupling.scheme": "implicit",
+                                   "coupling.implicit": {"accelerator": "iqn-ils", "reuse": 3}})
+                    else:
+                        ch["coupling.predictor"] = variant
+                    summary = run_case(case.replace(ch), cache=cache, progress=False)
+                    with open_results(summary["results"]) as f:
+                        e = {k: f["energy"][k][:] for k in f["energy"]}
+                    es = e["E_kin"] + e["E_int"]
+                    sc = np.abs(es).max()
+                    gap = {k: np.abs(e[k] - es).max() / sc for k in ("W_interface", "W_fluid")}
+                    # the recorder's first row is t0 (all zero): align the per-step counts after it
+                    gap["old"] = np.abs(np.array(old["hist"]) - es[1:]).max() / sc
+                    print(f"dt {dt:.3g} {variant:8s} interface {gap['W_interface']:.2e}  W_fluid "
+                          f"{gap['W_fluid']:.2e}  former count {gap['old']:.2e}  "
+                          f"wall {summary['wall_time']:.1f} s")
+    finally:
+        Master.step = step
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--dts", type=float, nargs="+", default=[8e-7, 4e-7, 2e-7, 1e-7])
     ap.add_argument("--cylinders", action="store_true")
     ap.add_argument("--cylinder-order", action="store_true")
+    ap.add_argument("--energy", action="store_true")
     ap.add_argument("--element-size", type=float, default=0.05)
     ap.add_argument("--end", type=float, default=2e-3)
     args = ap.parse_args()
@@ -131,6 +198,8 @@ def main():
         return cylinders(args, cache)
     if args.cylinder_order:
         return cylinder_order(args, cache)
+    if args.energy:
+        return energy(args, cache)
     _, t_star, v_star = closed_form(M, P0=P0, theta=THETA)
     print(f"Taylor plate m = {M} kg/m2, P0 = {P0:.3g} Pa, theta = {THETA:.3g} s: "
           f"v* = {v_star:.6f} m/s at t* = {t_star * 1e6:.3f} us")
