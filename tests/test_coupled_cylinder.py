@@ -4,18 +4,20 @@ The shipped cases (paper 5.1 longitudinal, 5.2 transverse) are run to 2 ms on co
 (element size 0.05 m: 356 particles / 354 panels; 0.04: 578; 0.03: 972) so that the default test
 run stays short; the paper-resolution runs (1,986 particles) are in tests/benchmarks/bench_cylinder.py.
 
-Figures measured while writing these tests (conservative loads, dt = 1 µs, DAA2c):
+Figures measured while writing these tests (conservative loads, dt = 1 µs; with the default linear
+predictor, session 7, unless marked "earlier": DAA2c, predictor = "none"):
 * interface work (fluid pressure x fluid-element displacement increments) vs the structure's
-  E_kin + E_int: 1.6e-4 (5.1), 7e-5 (5.2) of the peak energy — exact up to the shell's own
-  time-integration balance (its W_ext vs E_kin + E_int, also 1.6e-4 / 7e-5);
-* the fluid unit's own work count (velocity held over the step, first order in dt): 0.33 % / 1.0 %;
-* late-time rigid displacement vs the long-wave momentum estimate: +0.4 % (5.1), +1.6 % (5.2);
-* rigid displacement at 2 ms for h = 0.05 / 0.04 / 0.03: 1.0622e-4, 1.0760e-4, 1.0808e-4 (changes
-  from the finest 1.7 % and 0.44 %);
+  E_kin + E_int: 1.5e-4 (5.1), 6.9e-5 (5.2) of the peak energy — exact up to the shell's own
+  time-integration balance (its W_ext vs E_kin + E_int, the same figures);
+* the fluid unit's own work count (its held pressure on the wall motion it was given, second order
+  in dt, docs/coupling.md §3.1): 5.4e-4 / 2.2e-4;
+* late-time rigid displacement vs the long-wave momentum estimate (earlier): +0.4 % (5.1), +1.6 % (5.2);
+* rigid displacement at 2 ms for h = 0.05 / 0.04 / 0.03: 1.0595e-4, 1.0743e-4, 1.0818e-4 (changes
+  from the finest 2.1 % and 0.69 %; earlier 1.0622e-4, 1.0760e-4, 1.0808e-4);
 * non-matching fluid meshes (structure h = 0.05): fluid h = 0.04 / 0.07 move the rigid displacement
-  by +1.9 % / -6.8 % and the head-point history by 2.5 % / 7.1 % of its peak: the difference is
-  the fluid discretization itself (added mass of a coarser BEM mesh), not the mapping, which is why
-  the coarser-fluid tolerance is wider.
+  by 2.1 % / 6.3 % and the head-point history by 2.6 % / 7.1 % of its peak (earlier +1.9 % / -6.8 %
+  and 2.5 % / 7.1 %): the difference is the fluid discretization itself (added mass of a coarser BEM
+  mesh), not the mapping, which is why the coarser-fluid tolerance is wider.
 """
 from __future__ import annotations
 
@@ -138,8 +140,8 @@ def test_results_converge_with_the_mesh(runs, tmp_path_factory, fmu_cache):
 @pytest.mark.parametrize("hf,tol_rigid,tol_head", [(0.04, 0.03, 0.04), (0.07, 0.10, 0.11)])
 def test_non_matching_fluid_mesh(runs, fmu_cache, hf, tol_rigid, tol_head):
     """Structure h = 0.05, fluid finer (0.04) / coarser (0.07) than the structure: nodes, elements and
-    irregular correspondences all go through the master's MLS maps. Tolerances: 1.5x the measured
-    differences (see the module docstring), which come from the fluid mesh itself."""
+    irregular correspondences all go through the master's MLS maps. Tolerances: 1.5x the differences
+    measured earlier (see the module docstring; now 1.4-1.6x), which come from the fluid mesh itself."""
     base = runs["5.1"]
     r = run(runs["tmp"], fmu_cache, "paper_5_1_longitudinal", hf=hf, tag=f"nm{hf}")
     assert r["summary"]["status"] == "completed"

@@ -4,16 +4,19 @@ The third-party FMUs (raw pythonfmu, nothing imported from our packages, their o
 ``tp_fluid.py`` a plane-wave fluid, ``tp_structure.py`` an independent spring-mass per wet point.
 
 Taylor plate (docs/coupling.md §3), beta = rho c theta / m = 10, plate 1 m x 1 m, 16 points / 9
-elements, dt = t*/250 (t* = peak time). Measured, against ours+ours at the same dt:
+elements, dt = t*/250 (t* = peak time), the default coupling (explicit, linear predictor: the fluid
+gets the extrapolated velocity). Measured, against ours+ours at the same dt:
   * their fluid reproduces ours bit for bit (same discrete statement: p at t+dt from the velocity
     received before the step): max |dv| = max |dp| = 0.0 -> tolerance 1e-12 (round-off).
-  * their structure integrates with symplectic Euler on the load held at the step end; ours
-    (rigid_body) with the trapezoidal rule. Velocity difference / v* = 2.673e-3, 1.333e-3, 6.65e-4 at
-    dt = t*/250, t*/500, t*/1000 (first order, ratio 2.006, 2.003); pressure 2.07e-3, 1.03e-3, 5.2e-4
-    of max p. Tolerances 3.5e-3 (v) and 2.7e-3 (p) at t*/250 (~1.3x the measured difference) and a
-    halving ratio in [1.8, 2.2] between t*/250 and t*/500.
-  * the whole history against the closed form: max error / v* = 4.6e-3 (ours structure), 1.9e-3
-    (theirs) at t*/250 -> 1 % for every combination.
+  * their structure integrates with symplectic Euler on the load held at the step end, first order
+    by itself; ours (rigid_body) with the trapezoidal rule. Velocity difference / v* = 2.651e-3,
+    1.327e-3, 6.64e-4 at dt = t*/250, t*/500, t*/1000 (first order, ratio 1.998, 1.998; with
+    predictor = "none" 2.678e-3, 1.334e-3, 6.66e-4); pressure 2.05e-3, 1.03e-3, 5.1e-4 of max p.
+    Tolerances 3.5e-3 (v) and 2.7e-3 (p) at t*/250 (~1.3x the measured difference) and a halving
+    ratio in [1.8, 2.2] between t*/250 and t*/500.
+  * the whole history against the closed form: max error / v* = 1.3e-4 (our structure, second
+    order: 3.4e-5, 8.4e-6 at t*/500, t*/1000), 2.65e-3 (theirs) at t*/250 -> 1e-3 with our structure
+    (the unpredicted scheme makes 4.6e-3, so a lost order fails), 1 % with theirs.
 Malformed FMUs: static violations are named by the checker (and stop ``run_case`` before it starts),
 dynamic ones stop the run with an ``UnitError`` naming the FMU and keep the completed steps.
 """
@@ -150,7 +153,7 @@ def test_combination_matches_our_pairing(taylor_runs, structure, fluid):
     assert np.ptp(v, axis=1).max() <= 1e-12 * V_STAR
     m = M_AREA
     v_exact = 2 * P0 * THETA / (m * (BETA - 1)) * (np.exp(-t / THETA) - np.exp(-BETA * t / THETA))
-    assert np.abs(v[:, 0] - v_exact).max() / V_STAR < 0.01
+    assert np.abs(v[:, 0] - v_exact).max() / V_STAR < (1e-3 if structure == "ours" else 0.01)
 
 
 def test_their_structure_differs_from_ours_to_first_order(taylor_runs):
