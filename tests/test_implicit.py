@@ -38,7 +38,7 @@ parameters = {{ rho = 1000.0, c = 1500.0, P0 = 1.0e6, theta = 2.0e-4 }}
 dt = {dt!r}
 scheme = "{scheme}"
 check_stability = {check}
-implicit = {{ accelerator = "{acc}" }}{predictor}
+implicit = {{ accelerator = "{acc}" }}
 [time]
 end = 2.0e-4
 [[probes]]
@@ -57,9 +57,10 @@ OURS = ('unit = "rigid_body"\nmesh = { generator = "plate", lx = 1.0, ly = 1.0, 
 def _case(tmp_path, dt, scheme="explicit", acc="iqn-ils", check="true", structure=OURS, tag="c",
           predictor=None):
     p = tmp_path / f"{tag}.toml"
-    line = "" if predictor is None else f'\npredictor = "{predictor}"'
-    p.write_text(textwrap.dedent(CASE.format(dt=dt, scheme=scheme, acc=acc, check=check,
-                                             structure=structure, predictor=line)))
+    text = CASE.format(dt=dt, scheme=scheme, acc=acc, check=check, structure=structure)
+    if predictor is not None:
+        text = text.replace("[coupling]\n", f'[coupling]\npredictor = "{predictor}"\n')
+    p.write_text(textwrap.dedent(text))
     return p
 
 
