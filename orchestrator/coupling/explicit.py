@@ -10,8 +10,9 @@ One communication step [t, t+dt], ``sequence="fluid_first"`` (the paper's):
 motion at t+dt.
 
 ``predictor="linear"`` (the default; ``"none"``: the lagged value, first order): the unit that steps
-second gets its input from the last two steps instead of the lagged value. Fluid first: the fluid gets the structure motion extrapolated, in the form a
-fluid that holds its motion input over the step (velocity V, displacement U + (tau - t_n) V) needs:
+second gets its input from the last two steps instead of the lagged value. Fluid first: the fluid
+gets the structure motion extrapolated, in the form a fluid that holds its motion input over the
+step (velocity V, displacement U + (tau - t_n) V) needs:
 
     V = 2 v_n - v_{n-1}                     (v at t_{n+1}, second order: the dashpot rho c V)
     U = u_n - (dt/2) (v_n - v_{n-1})        (so U + dt/2 V = u_n + dt/2 v_n, U + dt V = the
@@ -25,8 +26,8 @@ steps, never from a previous prediction, so the fluid's displacement cannot drif
 structure's; the interface work is counted on the actual motion with the pressure the structure
 held (a fluid's own count must take the wall's position jump at each step start into account to
 agree: docs/coupling.md §3.1). First step: the missing step -1 is taken equal to step 0 (no
-prediction). Stability limit:
-docs/coupling.md §3.1 (a = rho c dt / m < 2 without, < 2/3 with the predictor).
+prediction). Stability limit: docs/coupling.md §3.1 (a = rho c dt / m < 2 without, < 2/3 with the
+predictor).
 """
 from __future__ import annotations
 
