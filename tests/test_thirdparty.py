@@ -165,6 +165,37 @@ def test_their_structure_differs_from_ours_to_first_order(taylor_runs):
     assert 1.8 < e[0] / e[1] < 2.2, e          # measured 2.006
 
 
+@pytest.mark.parametrize("a,stable", [(0.6, True), (0.75, False)])
+def test_predictor_limit_of_a_structure_holding_its_load(tp_dir, theirs, fmu_cache, a, stable):
+    """Their structure holds its load over the step (symplectic Euler), the stricter kind of
+    docs/coupling.md §3.1: with the default predictor the free-decay recursion z^2 - (1 - 2a) z - a
+    has spectral radius 0.881 at a = 0.6 and 1.151 at a = 0.75, either side of the limit 2/3 that the
+    guardrail uses (switched off here); m = 1 kg/m2, 500 / 400 steps."""
+    radius = max(abs(np.roots([1.0, -(1.0 - 2 * a), -a])))
+    assert (radius < 1) == stable and max(abs(np.roots([1.0, -(1 - 4 / 3), -2 / 3]))) == pytest.approx(1)
+    m = 1.0
+    text = case_text(theirs["structure"], "ours", a * m / (RHO * C), 2e-4, f"holding_{a}")
+    text = text.replace(f"mass_per_area = {M_AREA!r}", f"mass_per_area = {m!r}")
+    text = text.replace("[coupling]\n", "[coupling]\ncheck_stability = false\n")
+    assert "predictor" not in text and f"mass_per_area = {m!r}" in text
+    path = tp_dir / f"holding_{a}.toml"
+    path.write_text(text)
+    case = load_case(path, output_dir=tp_dir / path.stem)
+    if not stable:
+        with pytest.raises(DivergenceError, match=r"diverged at step \d+"):
+            run_case(case, cache=fmu_cache, progress=False)
+        return
+    summary = run_case(case, cache=fmu_cache, progress=False)
+    assert summary["status"] == "completed"
+    with open_results(summary["results"]) as h:
+        t, v = h["time"][:], h["structure/v"][:, 0, 0]
+    beta = RHO * C * THETA / m
+    exact = 2 * P0 * THETA / (m * (beta - 1)) * (np.exp(-t / THETA) - np.exp(-beta * t / THETA))
+    err = np.abs(v[-50:] - exact[-50:]).max() / exact[-50:].max()
+    print("late relative error", err)
+    assert err < 1e-4              # measured 7.4e-6: the start-up oscillation has decayed (0.881^450)
+
+
 # --- malformed and misbehaving third-party FMUs ---------------------------------------------------
 
 STATIC = {  # name: (role, faults, text the checker must report)

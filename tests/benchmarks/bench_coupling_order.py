@@ -68,7 +68,7 @@ def cylinder(name, variant, cache, tmp, h, end, dt=None):
     case = load_case(name, output_dir=Path(tmp) / f"{name}_{variant}_{dt}")
     dt = case.coupling.dt if dt is None else dt
     ch = {"coupling.dt": dt, "time.end": end, "output.plots": False, "output.fields": True,
-          "output.every": max(1, int(round(5e-6 / dt)))}         # every 5 us
+          "output.snapshots": [], "output.every": max(1, int(round(5e-6 / dt)))}   # every 5 us
     if h != case.structure.mesh["element_size"]:     # as tests/regression/cylinder.py
         ch["structure.mesh"] = {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
                                 "element_size": h}
