@@ -93,13 +93,17 @@ def test_diverging_run_stops_at_its_first_bad_step(tmp_path, fmu_cache, a):
         assert steps > 5
 
 
-def test_stable_run_near_the_limit_is_not_flagged(tmp_path, fmu_cache):
-    """a = 1.9 (< 2): the explicit scheme is stable, the check must not fire (Taylor plate, m = 10
-    kg/m2, beta = 30: the plate takes 2 P0 theta / m ... and keeps far less than W_inc)."""
+@pytest.mark.parametrize("predictor,a", [(None, 1.1), ("none", 1.9)])
+def test_stable_run_near_the_limit_is_not_flagged(tmp_path, fmu_cache, predictor, a):
+    """Just inside the rigid body's limit, the explicit scheme is stable and the check must not fire
+    (Taylor plate, m = 10 kg/m2, beta = 30: the plate takes 2 P0 theta / m ... and keeps far less
+    than W_inc): a = 1.1 < 2/sqrt(3) with the default predictor (spectral radius 0.973,
+    docs/coupling.md §3.1), a = 1.9 < 2 without."""
     m, rc = 10.0, 1.5e6
-    dt = 1.9 * m / rc
+    dt = a * m / rc
+    extra = "check_stability = false" + ("" if predictor is None else f'\npredictor = "{predictor}"')
     case = tmp_path / "stable.toml"
-    case.write_text(plate_case(m, dt, 600 * dt, extra_coupling="check_stability = false"))
+    case.write_text(plate_case(m, dt, 600 * dt, extra_coupling=extra))
     out = _cli(["run", str(case), "--cache", str(fmu_cache), "--out", str(tmp_path / "o"),
                 "--no-plots"], tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
