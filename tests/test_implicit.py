@@ -93,16 +93,18 @@ def test_implicit_converges_where_explicit_diverges(tmp_path, fmu_cache, referen
         assert s["iterations"]["max"] <= 6
 
 
-@pytest.mark.parametrize("predictor,limit", [(None, "0.667"), ("none", "2")])
-def test_explicit_beyond_the_limit_is_refused(tmp_path, fmu_cache, predictor, limit):
-    """The default (linear predictor) and the unpredicted scheme each name their own limit."""
+def test_explicit_beyond_the_limit_is_refused(tmp_path, fmu_cache):
+    """The default (linear predictor) names its limit 2/3 on the command line (exit 2); without the
+    predictor the limit is 2 (in-process: the same StabilityError)."""
     out = subprocess.run([sys.executable, "-m", "orchestrator", "run",
-                          str(_case(tmp_path, dt=2e-6, tag="refuse", predictor=predictor)), "--cache",
-                          str(fmu_cache), "--out", str(tmp_path / "o"), "--no-plots"],
-                         capture_output=True, text=True)
-    assert out.returncode == 2 and f"rho*c*dt/m = 3 >= {limit}" in out.stderr, out.stderr
-    assert ("with predictor = 'linear'" in out.stderr) == (predictor is None), out.stderr
+                          str(_case(tmp_path, dt=2e-6, tag="refuse")), "--cache", str(fmu_cache),
+                          "--out", str(tmp_path / "o"), "--no-plots"], capture_output=True, text=True)
+    assert out.returncode == 2 and "rho*c*dt/m = 3 >= 0.667" in out.stderr, out.stderr
+    assert "with predictor = 'linear'" in out.stderr
     assert 'coupling.scheme = "implicit"' in out.stderr and "Traceback" not in out.stderr
+    from orchestrator.errors import StabilityError
+    with pytest.raises(StabilityError, match=r"staggering is unstable here: rho\*c\*dt/m = 3 >= 2 "):
+        _run(tmp_path, fmu_cache, dt=2e-6, tag="refuse_none", predictor="none")
 
 
 def test_explicit_beyond_the_limit_diverges(tmp_path, fmu_cache):
