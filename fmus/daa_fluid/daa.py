@@ -177,6 +177,9 @@ class DAAFluid:
         self._cache = {}
         self._sampler = None
         self._order.setup()
+        if getattr(self._bem, "lam_c", None) is not None and not self._order.complement_lam_c:
+            warnings.warn(f"order {self.order!r} keeps the reduced operator's complement at the plane-wave "
+                          "limit (only daa1, daa2 integrate it at lam_c; docs/bem.md §8)", stacklevel=2)
         self._assembled = True
         return self
 

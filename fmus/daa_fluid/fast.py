@@ -35,13 +35,17 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from . import bem
 
 _4PI = 4.0 * np.pi
+_DENSE_BASIS = 4000    # smooth_basis: dense LAPACK up to this many panels, ARPACK beyond
+_CHUNK = 32            # densities per block FMM call (FMM3D nd): the per-density cost levels off past ~16
 
-__all__ = ["FastGH", "ReducedOperator", "reduced_operator", "cached_reduced_operator"]
+__all__ = ["FastGH", "ReducedOperator", "reduced_operator", "cached_reduced_operator", "smooth_basis",
+           "ritz_pairs"]
 
 
 def _fmm():
@@ -83,6 +87,7 @@ class FastGH:
         self.n_near = ii.size
         self._lu = None
         self.n_fmm = 0                                               # FMM calls so far (cost counter)
+        self.n_densities = 0                                         # of which block densities (G_block, H_block)
 
     def _lfmm(self, **kw):
         """FMM3D sums with the kernel 1/(4 pi r) (charges) and v.(x - y)/(4 pi r^3) (dipoles v)."""
@@ -130,14 +135,38 @@ class FastGH:
         """sum_j H_ij (N,) = H 1 (4 pi on a closed surface with normals into the fluid)."""
         return self.H(np.ones(self.N))
 
+    def G_block(self, Q, chunk=_CHUNK):
+        """G Q for the columns of Q (N, m), ``chunk`` densities per FMM call (FMM3D's ``nd``)."""
+        return self._block(Q, chunk, lambda q: {"charges": self.A[None, :] * q}, self.CG)
+
+    def H_block(self, Q, chunk=_CHUNK):
+        """H Q for the columns of Q (N, m), as ``G_block``."""
+        return self._block(Q, chunk, lambda q: {"dipvec": -self.av.T[None, :, :] * q[:, None, :]}, self.CH)
+
+    def _block(self, Q, chunk, dens, C):
+        Q = np.asarray(Q, float)
+        out = np.empty_like(Q)
+        for k0 in range(0, Q.shape[1], chunk):
+            q = np.ascontiguousarray(Q[:, k0:k0 + chunk].T)                  # (nd, N)
+            kw = {k: np.ascontiguousarray(v[0] if q.shape[0] == 1 else v) for k, v in dens(q).items()}
+            if q.shape[0] > 1:
+                kw["nd"] = q.shape[0]
+            pot = self._lfmm(pg=1, **kw).pot.reshape(q.shape[0], -1)
+            out[:, k0:k0 + chunk] = _4PI * pot.T + C @ q.T
+        self.n_densities += Q.shape[1]
+        return out
+
 
 class ReducedOperator:
     """K-mode added-mass operator for daa.py (module docstring): ``A`` (N,) m2, ``lam`` (K,) m ascending,
     ``Phi`` (N, K) A-orthonormal (S Phi = A Phi diag(lam) for the K largest lam), ``h_rowsum`` (N,);
-    ``info``: dict of the set-up (K, eps, FMM calls, seconds, near pairs)."""
+    ``lam_c`` the complement's mean eigenvalue [m] (``complement_eigenvalue``) or None (complement at the
+    plane-wave limit); ``info``: dict of the set-up (K, eps, FMM calls, seconds, near pairs)."""
 
-    def __init__(self, A, lam, Phi, h_rowsum, info=None):
+    def __init__(self, A, lam, Phi, h_rowsum, lam_c=None, info=None):
         self.A, self.lam, self.Phi, self.h_rowsum = A, lam, Phi, h_rowsum
+        lam_c = None if lam_c is None or not np.isfinite(lam_c) else float(lam_c)
+        self.lam_c = lam_c
         self.info = dict(info or {})
 
     @property
@@ -145,17 +174,100 @@ class ReducedOperator:
         return self.A.nbytes + self.lam.nbytes + self.Phi.nbytes + self.h_rowsum.nbytes
 
     @property
+    def lam_c_array(self):
+        """lam_c as a 0-d float array (NaN for None), for the cache file."""
+        return np.array(np.nan if self.lam_c is None else self.lam_c)
+
+    @property
     def S(self):
         raise ValueError("the fast (reduced) fluid operator keeps K modes, not the N x N added-mass "
                          "matrix S: use operator = 'dense' for it")
 
 
-def reduced_operator(mesh, *, modes=200, eps=1e-6, tol=None, check=True, **quad):
-    """The ``modes`` largest eigenpairs of L_s = A^-1 S, S = 1/2 (A L + L^T A), by ARPACK on the fast
-    mat-vecs (module docstring). tol: eigsh's relative tolerance (default 100 eps). Raises ValueError for
-    a wrongly oriented or open surface (sum_j H_ij far from 4 pi, as bem.added_mass_operator) or
-    modes outside 1..N-2."""
+def complement_eigenvalue(apply_L, A, Phi, probes=4, seed=0):
+    """Mean eigenvalue [m] of L_s over the modes Phi (N, K) does not keep, by a Hutchinson estimate:
+    for Rademacher r (N,), w = A^-1/2 r and its complement part w_c = w - Phi Phi^T A w,
+    E[w_c^T A L w_c] = sum of the complement's eigenvalues and E[w_c^T A w_c] = N - K (Phi^T A Phi = I,
+    w_c^T A L w_c = w_c^T S w_c). ``apply_L``: q -> L q (one GMRES solve with the fast operator).
+    Relative standard error ~ (spread of the complement spectrum) sqrt(2 / (probes (N - K)))."""
+    rng = np.random.default_rng(seed)
+    num = den = 0.0
+    for _ in range(int(probes)):
+        w = rng.choice((-1.0, 1.0), size=A.size) / np.sqrt(A)
+        wc = w - Phi @ (Phi.T @ (A * w))
+        num += float(wc @ (A * apply_L(wc)))
+        den += float(wc @ (A * wc))
+    return num / den
+
+
+def smooth_basis(mesh, m):
+    """The ``m`` smoothest panel functions of the mesh: the lowest eigenvectors (N, m), A-orthonormal,
+    of its cell-centred finite-volume Laplace-Beltrami operator W v = mu A v, with W the graph
+    Laplacian of the panels sharing an edge, weight (edge length) / (centroid distance) [-], and A the
+    panel areas [m2]; ascending mu [1/m2]. On a sphere these are the spherical harmonics n <= n_max, the
+    eigenvectors of L_s as well; on other bodies their span contains L_s's smooth leading modes
+    (docs/bem.md §8). scipy's ARPACK in shift-invert mode about a small negative shift (W is singular:
+    the constants)."""
+    from ..geometry.checks import edge_table
+    edges, inverse, _, owner, count = edge_table(mesh)
+    if not np.all(count == 2):
+        raise ValueError(f"mesh {mesh.name!r}: the fast operator's smooth basis needs a closed manifold "
+                         f"surface (every edge shared by two panels)")
+    pair = owner[np.argsort(inverse, kind="stable")].reshape(-1, 2)      # the two panels of each edge
+    x, A = mesh.cell_centroids(), mesh.cell_areas()
+    le = np.linalg.norm(mesh.points[edges[:, 1]] - mesh.points[edges[:, 0]], axis=1)
+    w = le / np.linalg.norm(x[pair[:, 0]] - x[pair[:, 1]], axis=1)
+    N = mesh.n_cells
+    Wg = sp.coo_matrix((np.r_[w, w], (np.r_[pair[:, 0], pair[:, 1]], np.r_[pair[:, 1], pair[:, 0]])),
+                       shape=(N, N)).tocsr()
+    W = sp.diags(np.asarray(Wg.sum(axis=1)).ravel()) - Wg
+    if N <= _DENSE_BASIS:       # LAPACK is faster than ARPACK with ~2m Lanczos vectors here
+        return sla.eigh(W.toarray(), np.diag(A), subset_by_index=(0, int(m) - 1))[1]
+    mu, V = spla.eigsh(W.tocsc(), k=int(m), M=sp.diags(A).tocsc(), sigma=-1.0 / A.sum(), which="LM",
+                       v0=np.sqrt(A) / np.linalg.norm(np.sqrt(A)))
+    return V[:, np.argsort(mu)]
+
+
+def ritz_pairs(op, V, K, GV=None, HV=None):
+    """The K largest Ritz pairs of L_s = A^-1 S on span(V) (V (N, m), m >= K), from the block products
+    G V and H V only (no solves; ``GV``, ``HV`` if already computed): L V ~ V X with X the Galerkin
+    solution of (V^T A H V) X = V^T A G V (exact when span(V) is invariant under L), then
+    V^T S V = sym(V^T A V X) and the symmetric pencil (V^T S V, V^T A V). Returns lam (K,) m ascending
+    and Phi (N, K), Phi^T A Phi = I."""
+    A = op.A
+    AV = A[:, None] * V
+    Mv = V.T @ AV
+    Mv = 0.5 * (Mv + Mv.T)
+    GV = op.G_block(V) if GV is None else GV
+    HV = op.H_block(V) if HV is None else HV
+    X = np.linalg.solve(AV.T @ HV, AV.T @ GV)
+    Sv = Mv @ X
+    lam, Y = sla.eigh(0.5 * (Sv + Sv.T), Mv)
+    return lam[-K:], V @ Y[:, -K:]
+
+
+def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5, complement="lam_c",
+                     probes=4, tol=None, check=True, **quad):
+    """The ``modes`` largest eigenpairs of L_s = A^-1 S, S = 1/2 (A L + L^T A) (module docstring).
+
+    method "ritz" (default): Rayleigh-Ritz on the ``ceil(oversample * modes)`` smoothest panel functions
+    (``smooth_basis``), from block FMM products G V, H V (``ritz_pairs``; 2 m FMM densities, no solves);
+    "lanczos": ARPACK on the fast mat-vecs (two GMRES solves per mat-vec, ~36 FMM calls per mode; the
+    reference, exact to ~eps). eps: FMM precision, default 1e-4 (ritz; its own error is ~1e-4 of
+    lam_max) or 1e-6 (lanczos). complement "lam_c" (default): the modes not kept follow the order at
+    their mean eigenvalue (``complement_eigenvalue``, ``probes`` L solves); "pwa": at the plane-wave
+    limit. tol: eigsh's relative tolerance for "lanczos" (default 100 eps). Raises
+    ValueError for a wrongly oriented or open surface (sum_j H_ij far from 4 pi, as
+    bem.added_mass_operator), modes outside 1..N-2, an unknown method or oversample < 1.
+    ``info["seconds_by_phase"]``: near field, basis, products + Ritz (or eigensolve), s."""
     t0 = time.perf_counter()
+    if method not in ("ritz", "lanczos"):
+        raise ValueError(f"method: expected 'ritz' or 'lanczos', got {method!r}")
+    if complement not in ("lam_c", "pwa"):
+        raise ValueError(f"complement: expected 'lam_c' or 'pwa', got {complement!r}")
+    eps = (1e-4 if method == "ritz" else 1e-6) if eps is None else eps
+    if not oversample >= 1:
+        raise ValueError(f"oversample: expected >= 1 (basis size / modes), got {oversample!r}")
     op = FastGH(mesh, eps=eps, **quad)
     N = op.N
     K = int(modes)
@@ -165,26 +277,42 @@ def reduced_operator(mesh, *, modes=200, eps=1e-6, tol=None, check=True, **quad)
     if check:
         bem.check_row_sums(mesh, h_rowsum)
     A = op.A
-    sa, isa = np.sqrt(A), 1.0 / np.sqrt(A)
+    phases = {"near": time.perf_counter() - t0}
+    t1 = time.perf_counter()
+    if method == "ritz":
+        m = min(N - 2, int(np.ceil(oversample * K)))
+        V = smooth_basis(mesh, m)
+        phases["basis"] = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        lam, Phi = ritz_pairs(op, V, K)
+        del V
+        phases["ritz"] = time.perf_counter() - t1
+    else:
+        sa, isa = np.sqrt(A), 1.0 / np.sqrt(A)
 
-    def sym(v):                                       # A^-1/2 S A^-1/2 v
-        w = isa * v
-        return isa * 0.5 * (A * op.L(w) + op.LT(A * w))
+        def sym(v):                                       # A^-1/2 S A^-1/2 v
+            w = isa * v
+            return isa * 0.5 * (A * op.L(w) + op.LT(A * w))
 
-    T = spla.LinearOperator((N, N), matvec=sym, dtype=float)
-    lam, V = spla.eigsh(T, k=K, which="LA", tol=100 * eps if tol is None else tol,
-                        v0=sa / np.linalg.norm(sa))
-    order = np.argsort(lam)
-    lam, V = lam[order], V[:, order]
-    Phi = V * isa[:, None]
+        T = spla.LinearOperator((N, N), matvec=sym, dtype=float)
+        lam, V = spla.eigsh(T, k=K, which="LA", tol=100 * eps if tol is None else tol,
+                            v0=sa / np.linalg.norm(sa))
+        order = np.argsort(lam)
+        lam, Phi = lam[order], V[:, order] * isa[:, None]
+        phases["eigsh"] = time.perf_counter() - t1
     if check:
         bem.check_eigenvalues(mesh, lam)
-    info = {"modes": K, "eps": eps, "fmm_calls": op.n_fmm, "near_pairs": op.n_near,
-            "seconds": time.perf_counter() - t0}
-    return ReducedOperator(A, lam, Phi, h_rowsum, info)
+    lam_c = None
+    if complement == "lam_c":
+        t1 = time.perf_counter()
+        lam_c = complement_eigenvalue(op.L, A, Phi, probes=probes)
+        phases["complement"] = time.perf_counter() - t1
+    info = {"modes": K, "lam_c": lam_c, "eps": eps, "method": method, "fmm_calls": op.n_fmm, "fmm_densities": op.n_densities,
+            "near_pairs": op.n_near, "seconds": time.perf_counter() - t0, "seconds_by_phase": phases}
+    return ReducedOperator(A, lam, Phi, h_rowsum, lam_c, info)
 
 
-_ARRAYS = ("A", "lam", "Phi", "h_rowsum")
+_ARRAYS = ("A", "lam", "Phi", "h_rowsum", "lam_c_array")
 
 
 def operator_key(mesh, **params) -> str:
@@ -203,7 +331,7 @@ def cached_reduced_operator(mesh, folder, **params):
     n = mesh.n_cells
 
     def load(arrs):
-        r = ReducedOperator(*arrs, info={"cached": str(path)})
+        r = ReducedOperator(*arrs[:4], lam_c=float(arrs[4]), info={"cached": str(path)})
         return r if r.Phi.shape[0] == n and r.Phi.shape[1] == r.lam.size else None
 
     path = Path(folder) / f"fast-{operator_key(mesh, **params)}.npz"

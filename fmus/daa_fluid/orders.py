@@ -61,6 +61,7 @@ class Order:
     integrates = True            # has a state advanced by ``advance``
     needs_rate = False           # ``scattered`` takes du_s/dt
     matvecs = 2                  # dense N x N mat-vecs per sub-step (docs/daa.md §4.5)
+    complement_lam_c = False     # integrates a reduced operator's complement at its lam_c (daa1, daa2)
 
     def __init__(self, fluid):
         self.f = fluid
@@ -109,15 +110,26 @@ class _PsiOrder(Order):
         st["yd"] = np.zeros(k)                              # its rate
         st["pending"] = 0.0
         st["chi"] = np.zeros(m)                             # physical psi
+        if self.complement_lam_c and _lam_c(self.f) is not None:   # complement at one lam_c (fast.py)
+            st["yc"], st["ydc"] = np.zeros(k), np.zeros(k)  # the kept modes' part of it (subtracted)
+            st["xc"], st["xdc"] = np.zeros(m), np.zeros(m)  # all modes at lam_c, physical
 
     def scattered(self, us, xis, dudt):
         f = self.f
         return f.rho * f.c * us + f._state["chi"]
 
 
+def _lam_c(f):
+    """The reduced operator's complement eigenvalue lam_c [m] (fast.py), None for a full operator: the
+    modes it does not keep then follow the same order with lam_c, as all-mode physical state at lam_c
+    minus the kept modes' lam_c part (docs/bem.md §8), at O(N) cost per sub-step."""
+    return getattr(f._bem, "lam_c", None)
+
+
 class DAA1(_PsiOrder):
     """L psi' + c psi = -rho c^2 u_s (docs/daa.md §2.3, §4.3)."""
     name = "daa1"
+    complement_lam_c = True
 
     def advance(self, um, xim, h):
         """lam psi' + c psi = -rho c^2 u^ with u^ constant per sub-step: psi <- E psi - (1 - E) rho c u^."""
@@ -130,7 +142,17 @@ class DAA1(_PsiOrder):
         for j in range(um.shape[0]):
             y = E * y - (1.0 - E) * (f.rho * c) * uh[j]
         st["y"] = y
-        st["chi"] = f._physical("chi", y)
+        lc = _lam_c(f)
+        if lc is None:
+            st["chi"] = f._physical("chi", y)
+            return
+        Ec = math.exp(-c * h / lc)
+        yc, xc = st["yc"], st["xc"]
+        for j in range(um.shape[0]):
+            yc = Ec * yc - (1.0 - Ec) * (f.rho * c) * uh[j]
+            xc = Ec * xc - (1.0 - Ec) * (f.rho * c) * um[j]
+        st["yc"], st["xc"] = yc, xc
+        st["chi"] = f._physical("chi", y - yc) + xc
 
 
 def _osc(f, h, beta):
@@ -141,6 +163,7 @@ def _osc(f, h, beta):
 class DAA2(_PsiOrder):
     """The seed paper's eq. 20 (docs/daa.md §2.4): psi'' + c L^-1 psi' + c^2 L^-2 psi = -rho c^3 L^-2 u_s."""
     name = "daa2"
+    complement_lam_c = True
 
     def advance(self, um, xim, h):
         """Modal oscillators, exact for u_s constant per sub-step."""
@@ -148,12 +171,24 @@ class DAA2(_PsiOrder):
         st = f._state
         lam, c = f._lam, f.c
         osc = _osc(f, h, 1.0)
-        F = -f.rho * c**3 / lam**2 * f._project("u", um)
+        uh = f._project("u", um)
+        F = -f.rho * c**3 / lam**2 * uh
         y, yd = st["y"], st["yd"]
         for j in range(um.shape[0]):
             y, yd = osc.step(y, yd, F[j], F[j])
         st["y"], st["yd"] = y, yd
-        st["chi"] = f._physical("chi", y)
+        lc = _lam_c(f)
+        if lc is None:
+            st["chi"] = f._physical("chi", y)
+            return
+        oc = f._coeff("osc-c", h, lambda: _Oscillator(0.5 * c / lc, c / lc, h))
+        b = -f.rho * c**3 / lc**2
+        yc, ydc, xc, xdc = st["yc"], st["ydc"], st["xc"], st["xdc"]
+        for j in range(um.shape[0]):
+            yc, ydc = oc.step(yc, ydc, b * uh[j], b * uh[j])
+            xc, xdc = oc.step(xc, xdc, b * um[j], b * um[j])
+        st["yc"], st["ydc"], st["xc"], st["xdc"] = yc, ydc, xc, xdc
+        st["chi"] = f._physical("chi", y - yc) + xc
 
 
 class DAA2D(_PsiOrder):

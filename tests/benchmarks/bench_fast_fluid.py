@@ -137,6 +137,99 @@ def study():
                   f"complement scalar-lam_c (mean) {e_sc:.2e}", flush=True)
 
 
+def _daa_run(mesh, op, order, wave, nst=400, dt=2e-6, ramp=(0.2, 2e-4, 0)):
+    """Scattered pressure history (nst, N) of a DAAFluid on operator ``op``: plane step wave ``wave`` plus
+    a rigid ramp of the body along axis ramp[2] to ramp[0] m/s over ramp[1] s."""
+    from fmus.daa_fluid.daa import DAAFluid
+    N = mesh.n_cells
+    f = DAAFluid(mesh, rho=1000.0, c=1500.0, order=order, wave=wave).assemble(operator=op).initialize(0.0)
+    u, v, out = np.zeros((N, 3)), np.zeros((N, 3)), []
+    vmax, tr, ax = ramp
+    for i in range(nst):
+        v[:, ax] = vmax * min(1.0, i * dt / tr)
+        f.step(i * dt, dt, u, v)
+        u[:, ax] += v[:, ax] * dt
+        out.append(f.p_sca.copy())
+    return np.array(out)
+
+
+def ritz_study(which, Ks, oversamples, eps, daa=True, dense_products=False, orders=("daa2",)):
+    """Ritz basis (smooth_basis + ritz_pairs) against the dense operator: eigenvalue error / lam_max,
+    rigid added masses, and the DAA scattered pressure vs the dense operator truncated to the same K
+    (the basis error) and vs the full dense operator (basis + complement, the complement at the plane-wave
+    limit "pwa" or at its mean eigenvalue "lam_c"), peak-normalised. dense_products: G V, H V and the
+    L solves of lam_c by the dense G, H (the same products up to the FMM's eps, no FMM cost)."""
+    from fmus.daa_fluid import bem, fast
+    from fmus.wave.incident import IncidentWave
+    from fmus.geometry.generators import sphere, capped_cylinder
+    if which == "cylinder":
+        mesh = capped_cylinder(1.2, 0.1, 0.024, n_circ=32)      # the shipped paper cases' fluid mesh
+        wave = IncidentWave.plane([1.0, 0, 0], [-0.7, 0, 0], 1e6, 1e-4, c=1500.0, rho=1000.0)
+    else:
+        mesh = sphere(1.0, int(which), kind="quad")
+        wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], 1e6, 1e-4, c=1500.0, rho=1000.0)
+    N = mesh.n_cells
+    t0 = time.perf_counter()
+    d = bem.added_mass_operator(mesh)
+    t_dense = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    op = fast.FastGH(mesh, eps=eps)
+    t_near = time.perf_counter() - t0
+    m_max = min(N - 2, int(np.ceil(max(oversamples) * max(Ks))))
+    t0 = time.perf_counter()
+    V = fast.smooth_basis(mesh, m_max)
+    t_basis = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    if dense_products:
+        G, H = bem.assemble_GH(mesh)
+        GV, HV = G @ V, H @ V
+        Ld = np.linalg.solve(H, G)
+        apply_L = lambda q: Ld @ q
+        del G, H
+    else:
+        GV, HV = op.G_block(V), op.H_block(V)
+        apply_L = op.L
+    t_prod = time.perf_counter() - t0
+    print(f"{which}: N {N}, dense operator {t_dense:.1f} s; fast: near field {t_near:.1f} s, smooth basis "
+          f"m = {m_max} {t_basis:.1f} s, G V + H V {t_prod:.1f} s ({op.n_densities} FMM densities, eps {eps:g})",
+          flush=True)
+    nrm, xc = mesh.cell_normals(), mesh.cell_centroids()
+    Md = bem.rigid_added_mass(d, xc, nrm, d.A, 1.0)[0]
+    refs = {}
+    for K in Ks:
+        tr = bem.BEMResult(d.A, None, d.lam[-K:], d.Phi[:, -K:], d.h_rowsum)
+        for osf in oversamples:
+            m = min(N - 2, int(np.ceil(osf * K)))
+            lam, Phi = fast.ritz_pairs(op, V[:, :m], K, GV[:, :m], HV[:, :m])
+            red = fast.ReducedOperator(d.A, lam, Phi, d.h_rowsum)
+            t0 = time.perf_counter()
+            lam_c = fast.complement_eigenvalue(apply_L, d.A, Phi)
+            t_c = time.perf_counter() - t0
+            red_c = fast.ReducedOperator(d.A, lam, Phi, d.h_rowsum, lam_c)
+            el = np.abs(lam - d.lam[-K:]) / d.lam.max()
+            Mr = bem.rigid_added_mass(red, xc, nrm, d.A, 1.0)[0]
+            Mt = bem.rigid_added_mass(tr, xc, nrm, d.A, 1.0)[0]
+            dg = np.abs(np.diag(Mr) / np.diag(Md) - 1)[:3].max()
+            dgt = np.abs(np.diag(Mt) / np.diag(Md) - 1)[:3].max()
+            line = (f"  K {K:4d} m {m:4d}: max|lam - lam_dense|/lam_max {el.max():.1e} (top half {el[K // 2:].max():.1e}), "
+                    f"translation added mass vs dense {dg:.1e} (dense truncated to K: {dgt:.1e}); lam_c "
+                    f"{lam_c:.4g} m (exact complement mean {d.lam[:-K].mean():.4g}, {t_c:.1f} s)")
+            if daa:
+                for order in orders:
+                    if (order, "full") not in refs:
+                        refs[(order, "full")] = _daa_run(mesh, d, order, wave)
+                    if (order, K) not in refs:
+                        refs[(order, K)] = _daa_run(mesh, tr, order, wave)
+                    full, trunc = refs[(order, "full")], refs[(order, K)]
+                    got = _daa_run(mesh, red, order, wave)
+                    got_c = _daa_run(mesh, red_c, order, wave)
+                    pk = np.abs(full).max()
+                    line += (f"; {order} p_s vs dense-truncated {np.abs(got - trunc).max() / pk:.1e}, "
+                             f"vs dense: pwa {np.abs(got - full).max() / pk:.1e}, lam_c "
+                             f"{np.abs(got_c - full).max() / pk:.1e}")
+            print(line, flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2000, 8000])
@@ -149,6 +242,15 @@ def main():
     ap.add_argument("--fmm-per-mode", type=float, default=None,
                     help="FMM calls per mode for the estimate when no size runs the eigensolve")
     ap.add_argument("--study", action="store_true")
+    ap.add_argument("--ritz", nargs="+", default=None, metavar="MESH",
+                    help="Ritz-basis study against dense on these meshes: 'cylinder' (the shipped 1,984 panels) "
+                         "or a sphere's panel count")
+    ap.add_argument("--ritz-modes", type=int, nargs="+", default=[100, 200, 400])
+    ap.add_argument("--oversample", type=float, nargs="+", default=[1.25, 1.5, 2.0])
+    ap.add_argument("--no-daa", action="store_true", help="--ritz: eigenvalues only")
+    ap.add_argument("--dense-products", action="store_true",
+                    help="--ritz: G V, H V and L by the dense matrices (same products up to eps, no FMM cost)")
+    ap.add_argument("--orders", nargs="+", default=["daa2"], help="--ritz: DAA orders compared")
     ap.add_argument("--one", type=str, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one:
@@ -156,6 +258,13 @@ def main():
         return
     if a.study:
         study()
+        return
+    if a.ritz:
+        if a.threads:
+            os.environ.update(OMP_NUM_THREADS=str(a.threads), OPENBLAS_NUM_THREADS=str(a.threads))
+        for which in a.ritz:
+            ritz_study(which, a.ritz_modes, a.oversample, a.eps, daa=not a.no_daa,
+                       dense_products=a.dense_products, orders=a.orders)
         return
     rows, fpm = [], a.fmm_per_mode
     for n in a.sizes:

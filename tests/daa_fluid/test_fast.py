@@ -1,9 +1,13 @@
 """Fast fluid operator (fmus/daa_fluid/fast.py) against the dense bem.py operator on a small sphere.
 
-Tolerances come from the convergence study in the FMM precision eps (216-panel cube-sphere, K = 16
-modes = the groups n = 0..3; printed by tests/benchmarks/bench_fast_fluid.py --study): largest
-eigenvalue error / lam_max 6.7e-5 (eps 1e-4), 2.7e-6 (1e-5), 4.3e-7 (1e-6), i.e. <= 0.3 eps/1e-5 at
-eps = 1e-5; the tests use eps = 1e-5 and allow 10 eps = 1e-4 (ARPACK tol = 100 eps, GMRES rtol 10 eps).
+Tolerances come from convergence studies (216-panel cube-sphere, K = 16 modes = the groups n = 0..3;
+printed by tests/benchmarks/bench_fast_fluid.py --study / --ritz):
+- method "lanczos" (ARPACK, the reference), in the FMM precision eps: largest eigenvalue error / lam_max
+  6.7e-5 (eps 1e-4), 2.7e-6 (1e-5), 4.3e-7 (1e-6), i.e. <= 0.3 eps/1e-5 at eps = 1e-5; the tests use
+  eps = 1e-5 and allow 10 eps = 1e-4 (ARPACK tol = 100 eps, GMRES rtol 10 eps).
+- method "ritz" (the default: smooth basis + block products), in the basis size m = oversample K:
+  3.5e-4 (1.5 K), 1.8e-4 (2 K and 3 K) here; 1.1e-4, 5.4e-5, 2.2e-5 (1.25, 1.5, 2 K) on the shipped
+  1,984-panel capped cylinder at K = 400 (docs/bem.md §8).
 """
 import numpy as np
 import pytest
@@ -14,6 +18,7 @@ from fmus.wave.incident import IncidentWave
 from fmus.geometry.generators import sphere
 
 EPS = 1e-5
+TOL_DEFAULT = {"daa1": 0.085, "daa2": 0.21}     # measured 0.070, 0.171 (x 1.2)
 K = 16                     # sphere groups n = 0..3 (1 + 3 + 5 + 7 modes)
 
 
@@ -22,8 +27,14 @@ def small_sphere():
     m = sphere(1.0, 216, kind="quad")
     G, H = bem.assemble_GH(m)
     dense = bem.added_mass_operator(m)
-    red = fast.reduced_operator(m, modes=K, eps=EPS)
+    red = fast.reduced_operator(m, modes=K, eps=EPS, method="lanczos", complement="pwa")
     return m, G, H, dense, red
+
+
+@pytest.fixture(scope="module")
+def ritz(small_sphere):
+    m = small_sphere[0]
+    return fast.reduced_operator(m, modes=K, eps=EPS)       # the default: ritz, oversample 1.5, lam_c
 
 
 def test_fmm_matvecs_match_dense_G_H(small_sphere):
@@ -93,6 +104,78 @@ def test_daa_on_reduced_basis_equals_dense_truncation(small_sphere, order):
     a, b = run(trunc), run(red)
     assert np.abs(a).max() > 0
     assert np.abs(b - a).max() < 1e-4 * np.abs(a).max()
+
+
+def test_ritz_spectrum_and_added_masses_match_dense(small_sphere, ritz):
+    """The default set-up (smooth basis of 1.5 K panel functions, Rayleigh-Ritz from block FMM products,
+    no solves): eigenvalues within 1e-3 of lam_max of the dense ones (measured 3.5e-4 here, 1.1e-4 on the
+    1,984-panel cylinder at K = 400), their distance to a/(n+1) unchanged to the same figure, Phi
+    A-orthonormal, and the translation added masses within 1e-3 of the dense ones (n = 1 kept)."""
+    m, _, _, dense, _ = small_sphere
+    lam_d = dense.lam[-K:]
+    assert ritz.info["method"] == "ritz" and ritz.info["fmm_densities"] == 2 * 24
+    assert np.abs(ritz.lam - lam_d).max() < 1e-3 * lam_d.max()
+    law = np.concatenate([np.full(2 * n + 1, 1.0 / (n + 1)) for n in range(4)])[::-1]
+    assert np.abs(np.abs(ritz.lam - law) - np.abs(lam_d - law)).max() < 1e-3
+    assert np.abs(ritz.Phi.T @ (ritz.A[:, None] * ritz.Phi) - np.eye(K)).max() < 1e-8
+    xc, n = m.cell_centroids(), m.cell_normals()
+    Md = bem.rigid_added_mass(dense, xc, n, dense.A, 1.0)[0]
+    Mr = bem.rigid_added_mass(ritz, xc, n, ritz.A, 1.0)[0]
+    assert np.abs(np.diag(Mr)[:3] / np.diag(Md)[:3] - 1).max() < 1e-3
+
+
+def test_complement_eigenvalue_estimate(small_sphere, ritz):
+    """lam_c (Hutchinson, 4 probes) is the mean of the 200 complement eigenvalues of the dense operator to
+    5 % (its relative standard error ~ spread sqrt(2 / (4 * 200)) ~ 2.5 %; measured 1.6 %)."""
+    dense = small_sphere[3]
+    exact = dense.lam[:-K].mean()
+    assert ritz.lam_c is not None and abs(ritz.lam_c / exact - 1) < 0.05
+
+
+def _response(m, op, order, nst=150, dt=2e-6):
+    wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], 1e6, 1e-4, c=1500.0, rho=1000.0)
+    N = m.n_cells
+    f = DAAFluid(m, rho=1000.0, c=1500.0, order=order, wave=wave).assemble(operator=op).initialize(0.0)
+    u, v, out = np.zeros((N, 3)), np.zeros((N, 3)), []
+    for i in range(nst):
+        v[:, 0] = 0.2 * min(1.0, i / 50)
+        f.step(i * dt, dt, u, v)
+        u += v * dt
+        out.append(f.p_sca.copy())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("order", ["daa1", "daa2"])
+def test_lam_c_complement_is_the_scalar_lambda_operator(small_sphere, order):
+    """The complement integrated at one lam_c (all modes at lam_c, minus the kept modes' lam_c part)
+    equals the dense operator whose N - K smallest eigenvalues are all replaced by lam_c, to the
+    single-precision incremental projections (1e-5 of peak): a sharp front through the sphere plus a
+    rigid ramp, 150 steps."""
+    m, _, _, dense, _ = small_sphere
+    lam_c = float(dense.lam[:-K].mean())
+    red = fast.ReducedOperator(dense.A, dense.lam[-K:], dense.Phi[:, -K:], dense.h_rowsum, lam_c)
+    lam = dense.lam.copy()
+    lam[:-K] = lam_c
+    ref = _response(m, bem.BEMResult(dense.A, None, lam, dense.Phi, dense.h_rowsum), order)
+    got = _response(m, red, order)
+    assert np.abs(ref).max() > 0
+    assert np.abs(got - ref).max() < 1e-5 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("order", ["daa1", "daa2"])
+def test_default_fast_operator_against_dense(small_sphere, ritz, order):
+    """The default fast operator (ritz + lam_c complement) against the full dense operator, peak-
+    normalised, a sharp front plus a rigid ramp on 216 panels with K = 16 (the complement is 93 % of the
+    modes): within TOL_DEFAULT[order], the measured error x 1.2 (docs/bem.md §8 has it vs K on the shipped
+    cylinder and the spheres). Also reports the plane-wave complement's error."""
+    m, _, _, dense, _ = small_sphere
+    full = _response(m, dense, order)
+    pk = np.abs(full).max()
+    e_c = np.abs(_response(m, ritz, order) - full).max() / pk
+    pwa = fast.ReducedOperator(ritz.A, ritz.lam, ritz.Phi, ritz.h_rowsum)
+    e_p = np.abs(_response(m, pwa, order) - full).max() / pk
+    print(f"{order} vs dense: lam_c {e_c:.3e}, pwa {e_p:.3e}")
+    assert e_c < TOL_DEFAULT[order]
 
 
 def test_bad_input_named():
