@@ -1,5 +1,5 @@
-"""Fast fluid operator: G, H mat-vecs by the fast multipole method, L = H^-1 G by GMRES, and a reduced
-A-orthonormal eigenbasis of L_s (the K largest eigenvalues) by Lanczos (docs/bem.md §8).
+"""Fast fluid operator: G, H mat-vecs by the fast multipole method, and a reduced A-orthonormal eigenbasis of
+L_s (the K largest eigenvalues) by Rayleigh-Ritz on the mesh's smoothest functions (docs/bem.md §8).
 
 Same discretization as bem.py (constant panels, centroid collocation, normals into the fluid):
 
@@ -10,21 +10,25 @@ FMM3D Laplace FMM (``fmm3dpy.lfmm3d``: charges A_j q_j for G, dipoles -a_j q_j f
 vector) to relative precision ``eps``; C_G, C_H: sparse near-field corrections = (refined quadrature of
 ``bem.near_field``) - (1-point value) on the pairs with r_ij < eta_far d_j, plus the exact self terms
 (G_ii from ``bem.polygon_inverse_r_integral``, H_ii = 2 pi). Up to the FMM error this is bem.assemble_GH
-applied to a vector.
+applied to a vector; ``G_block``/``H_block`` apply it to many vectors at once (FMM3D's ``nd``).
 
 Transposes (for S = 1/2 (A L + L^T A)): (G^T q)_i = A_i sum_j q_j / r_ij (far) = A_i FMM(charges q),
 (H^T q)_i = a_i . sum_j q_j (x_i - x_j) / r_ij^3 (far) = -a_i . FMM-gradient(charges q), plus C^T.
+L = H^-1 G: GMRES on H (second kind, 2 pi I + compact) with the incomplete LU of the near-field H (C_H
+with the diagonal; scipy.sparse.linalg.spilu, drop_tol 1e-3, fill factor 2) as preconditioner.
 
-H (second kind, 2 pi I + compact) is solved by GMRES with the incomplete LU of the near-field H (C_H with
-the diagonal; scipy.sparse.linalg.spilu, drop_tol 1e-3, fill factor 2) as preconditioner. The
-eigenpairs of the A-symmetric L_s = A^-1 S come from ARPACK (scipy.sparse.linalg.eigsh) on
-A^-1/2 S A^-1/2 (each mat-vec: one L and one L^T application = two GMRES solves).
+Eigenbasis (``reduced_operator``): by default ("ritz") the m = 1.5 K lowest modes of the mesh's
+Laplace-Beltrami operator (``smooth_basis``) span the smooth leading modes of L_s; the block products
+G V, H V (2 m FMM densities, no solves) give the Galerkin L V ~ V X and the Ritz pairs (``ritz_pairs``).
+"lanczos": ARPACK (scipy.sparse.linalg.eigsh) on A^-1/2 S A^-1/2, two GMRES solves per mat-vec.
 
 The result (``ReducedOperator``) has the attributes daa.py reads from a bem.BEMResult: ``A`` (N,) m2,
-``lam`` (K,) m ascending, ``Phi`` (N, K) with Phi^T A Phi = I, ``h_rowsum`` (N,). daa.py then integrates
-the K retained modes exactly, as in the dense case; the complement (modes with lam < lam[0]) carries no
-modal state, so it gets the early-time (plane-wave) limit p = rho c u_s of the daa orders (daa2d: with
-its curvature term) and no pressure under vma. docs/bem.md §8 gives the measured error of that truncation.
+``lam`` (K,) m ascending, ``Phi`` (N, K) with Phi^T A Phi = I, ``h_rowsum`` (N,), plus ``lam_c`` [m], the
+mean eigenvalue of the N - K modes not kept (``complement_eigenvalue``, a Hutchinson estimate). daa.py
+integrates the K modes exactly, as in the dense case; daa1 and daa2 integrate the complement as the same
+order at the one eigenvalue lam_c (orders._lam_c), the other orders keep it at its early-time
+(plane-wave) limit p = rho c u_s (daa2d: with its curvature term; none under vma) and warn.
+docs/bem.md §8 gives the measured errors.
 """
 from __future__ import annotations
 

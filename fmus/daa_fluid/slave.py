@@ -63,7 +63,8 @@ class DAAFluidSlave(_base.UnitSlave):
         _params.flag("operator_cache", True, "reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
               "(default ~/.cache/undex-cosim/fmus/bem); false: always assemble"),
         Param("operator", "dense", "", "fluid operator: dense (all modes, bem.py) | fast (FMM + the "
-              "fast_modes largest modes, fast.py; the rest at the plane-wave limit, docs/bem.md 7)",
+              "fast_modes largest modes by Rayleigh-Ritz, fast.py; the rest at one mean eigenvalue under "
+              "daa1/daa2, at the plane-wave limit under the other orders, docs/bem.md 8)",
               kind="String", choices=("dense", "fast")),
         Param("fast_modes", 400, "", "modes kept by operator = fast", kind="Integer"),
     )

@@ -1,21 +1,23 @@
-"""Benchmark of the fast fluid operator (fmus/daa_fluid/fast.py): memory, set-up and step cost vs N,
-the FMM precision study and the truncation error of the reduced basis.
+"""Benchmark of the fast fluid operator (fmus/daa_fluid/fast.py): memory, set-up phases and step cost vs
+N, the FMM precision study, and the Ritz-basis and complement studies against the dense operator.
 
     python tests/benchmarks/bench_fast_fluid.py                       # 2k / 8k panels
     python tests/benchmarks/bench_fast_fluid.py --sizes 2000 8000 32000 50000   # the long one (run once)
     python tests/benchmarks/bench_fast_fluid.py --study               # eps and K studies (dense refs)
+    python tests/benchmarks/bench_fast_fluid.py --ritz cylinder 1000 --dense-products   # Ritz vs dense
 
-Per size (sphere a = 1, each size in its own process so that ru_maxrss is that size's peak):
-  near   FastGH set-up: the near-field quadrature (bem.near_field) + sparse matrices + the H-near ILU
-         (and one L solve);
-  fmm    one G and one H mat-vec (FMM eps + near correction), s;
-  L      one L = H^-1 G application by GMRES (and its FMM count);
-  eig    reduced_operator(modes=--eig-modes) measured where N <= --eig-max; for K modes estimated as
-         (FMM calls per mode, measured at the largest measured size) x K x (time per FMM at this N)
-         (assumes ARPACK's mat-vec count grows like K, as it does for a fixed ncv = 2K + 1);
-  step   one daa2 / daa2d communication step on an N x K basis (a random A-orthonormal Phi: the step's
-         cost does not depend on the values), median of 20 after 5 warm-up steps, moving wall;
-  rss    peak resident set (ru_maxrss) of the process, MB.
+Per size (sphere a = 1, K = min(--modes, N/4), basis m = 1.5 K, each size in its own process so that
+ru_maxrss is that size's peak), the default set-up's phases:
+  near      FastGH set-up: the near-field quadrature (bem.near_field) + sparse matrices;
+  basis     smooth_basis (the m lowest Laplace-Beltrami modes: LAPACK up to 4,000 panels, ARPACK beyond);
+  products  G V and H V by block FMM (2 m densities); above --full-max panels one 32-density chunk of
+            each is timed and scaled to m (printed "est.");
+  ritz      the K x K... m x m Rayleigh-Ritz (0 where the products are estimated);
+  lam_c     the complement eigenvalue: the ILU preconditioner + 4 L solves (one timed);
+  step      one daa2 (with the lam_c complement) / daa2d communication step on an N x K basis (a random
+            A-orthonormal Phi: the step's cost does not depend on the values), median of 20 after 5
+            warm-up steps, moving wall;
+  rss       peak resident set (ru_maxrss) of the process, MB.
 Fitted exponents: slope of log(cost) vs log(N) over the measured sizes.
 Threads: 1 by default (--threads). On the shared 2-core machine (load ~12-16) multi-threaded OpenBLAS
 spin-waits: the N x K float32 mat-vecs of a step took 17x longer with 2 threads than with 1.
@@ -37,7 +39,7 @@ def _rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def one_size(n_target, K, eps, eig_max, eig_modes, fmm_per_mode):
+def one_size(n_target, K, eps, oversample, full_max, probes):
     from fmus.daa_fluid import fast
     from fmus.daa_fluid.daa import DAAFluid
     from fmus.wave.incident import IncidentWave
@@ -45,40 +47,51 @@ def one_size(n_target, K, eps, eig_max, eig_modes, fmm_per_mode):
 
     mesh = sphere(1.0, n_target, kind="quad")
     N = mesh.n_cells
-    out = {"N": N, "K": K, "eps": eps}
+    m = min(N - 2, int(np.ceil(oversample * K)))
+    out = {"N": N, "K": K, "m": m, "eps": eps}
     t0 = time.perf_counter()
     op = fast.FastGH(mesh, eps=eps)
-    op.L(np.ones(N))                                            # builds the preconditioner
     out["near_s"] = time.perf_counter() - t0
     out["near_pairs"] = op.n_near
-    q = np.random.default_rng(0).normal(size=N)
     t0 = time.perf_counter()
-    op.G(q)
-    op.H(q)
-    out["fmm_s"] = (time.perf_counter() - t0) / 2
+    V = fast.smooth_basis(mesh, m)
+    out["basis_s"] = time.perf_counter() - t0
+    q = V[:, :fast._CHUNK] if N > full_max else V
+    t0 = time.perf_counter()
+    GV, HV = op.G_block(q), op.H_block(q)
+    t = time.perf_counter() - t0
+    out["products_estimated"] = N > full_max
+    out["products_s"] = t * m / q.shape[1]
+    if N <= full_max:
+        t0 = time.perf_counter()
+        lam, Phi = fast.ritz_pairs(op, V, K, GV, HV)
+        out["ritz_s"] = time.perf_counter() - t0
+    else:
+        Phi = np.linalg.qr(V[:, :K] * np.sqrt(mesh.cell_areas())[:, None])[0] / np.sqrt(mesh.cell_areas())[:, None]
+        out["ritz_s"] = 0.0
+    del GV, HV, V
+    t0 = time.perf_counter()
+    op.L(np.ones(N))                                            # builds the ILU preconditioner
+    out["ilu_s"] = time.perf_counter() - t0
+    qq = np.random.default_rng(0).normal(size=N)
     c0 = op.n_fmm
     t0 = time.perf_counter()
-    op.L(q)
+    op.L(qq)
     out["L_s"] = time.perf_counter() - t0
     out["L_fmm"] = op.n_fmm - c0
-    if N <= eig_max:
-        t0 = time.perf_counter()
-        red = fast.reduced_operator(mesh, modes=eig_modes, eps=eps)
-        out["eig_s"] = time.perf_counter() - t0
-        out["eig_fmm_per_mode"] = red.info["fmm_calls"] / eig_modes
-        fmm_per_mode = out["eig_fmm_per_mode"]
-        del red
-    out["eig_s_estimated"] = fmm_per_mode * K * out["fmm_s"]
+    out["complement_s"] = out["ilu_s"] + probes * out["L_s"]
+    out["setup_s"] = sum(out[k] for k in ("near_s", "basis_s", "products_s", "ritz_s", "complement_s"))
     A = mesh.cell_areas()
-    Qm, _ = np.linalg.qr(np.random.default_rng(1).normal(size=(N, K)))
-    Phi = Qm / np.sqrt(A)[:, None]                              # A-orthonormal, random
     lam = np.sort(np.random.default_rng(2).uniform(0.05, 1.0, K))
-    red = fast.ReducedOperator(A, lam, Phi, np.full(N, 4 * np.pi))
+    red = fast.ReducedOperator(A, lam, Phi, np.full(N, 4 * np.pi), 0.01)
     del op
     wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], 1e6, 1e-3, c=1500.0, rho=1000.0)
     rng = np.random.default_rng(3)
+    import warnings
     for order in ("daa2", "daa2d"):
-        f = DAAFluid(mesh, rho=1000.0, c=1500.0, order=order, wave=wave).assemble(operator=red).initialize(0.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")        # daa2d: the complement stays at the plane-wave limit
+            f = DAAFluid(mesh, rho=1000.0, c=1500.0, order=order, wave=wave).assemble(operator=red).initialize(0.0)
         u = np.zeros((N, 3))
         vs = [1e-2 * rng.normal(size=(N, 3)) for _ in range(4)]
         times = []
@@ -234,13 +247,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2000, 8000])
     ap.add_argument("--modes", type=int, default=400)
-    ap.add_argument("--eps", type=float, default=1e-5)
-    ap.add_argument("--eig-max", type=int, default=2500, help="largest N whose eigensolve is run")
-    ap.add_argument("--eig-modes", type=int, default=50, help="modes of the measured eigensolve")
+    ap.add_argument("--eps", type=float, default=1e-4)
+    ap.add_argument("--full-max", type=int, default=2500,
+                    help="largest N whose G V, H V products are run in full (beyond: one chunk, extrapolated)")
     ap.add_argument("--threads", type=int, default=1,
                     help="OMP/OpenBLAS threads of the measured process (0: leave the environment's)")
-    ap.add_argument("--fmm-per-mode", type=float, default=None,
-                    help="FMM calls per mode for the estimate when no size runs the eigensolve")
     ap.add_argument("--study", action="store_true")
     ap.add_argument("--ritz", nargs="+", default=None, metavar="MESH",
                     help="Ritz-basis study against dense on these meshes: 'cylinder' (the shipped 1,984 panels) "
@@ -266,10 +277,10 @@ def main():
             ritz_study(which, a.ritz_modes, a.oversample, a.eps, daa=not a.no_daa,
                        dense_products=a.dense_products, orders=a.orders)
         return
-    rows, fpm = [], a.fmm_per_mode
+    rows = []
     for n in a.sizes:
-        arg = json.dumps({"n_target": n, "K": min(a.modes, n // 2), "eps": a.eps, "eig_max": a.eig_max,
-                          "eig_modes": a.eig_modes, "fmm_per_mode": fpm or 0.0})
+        arg = json.dumps({"n_target": n, "K": min(a.modes, n // 4), "eps": a.eps, "oversample": 1.5,
+                          "full_max": a.full_max, "probes": 4})
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
         if a.threads:
             env.update(OMP_NUM_THREADS=str(a.threads), OPENBLAS_NUM_THREADS=str(a.threads))
@@ -278,17 +289,16 @@ def main():
             print(f"N ~ {n}: failed (rc {res.returncode})\n{res.stderr[-2000:]}", flush=True)
             break
         r = json.loads(res.stdout.strip().splitlines()[-1])
-        fpm = r.get("eig_fmm_per_mode", fpm)
         rows.append(r)
-        eig = (f"{r['eig_s']:.0f} s for {a.eig_modes} modes, " if "eig_s" in r else "") + \
-            f"~{r['eig_s_estimated']:.0f} s for {r['K']} (est.)"
-        print(f"N {r['N']:6d} K {r['K']}: near {r['near_s']:.1f} s ({r['near_pairs']} pairs), FMM mat-vec "
-              f"{r['fmm_s']:.2f} s, L {r['L_s']:.2f} s ({r['L_fmm']} FMM), eig {eig}, step daa2 "
-              f"{r['step_daa2_ms']:.1f} ms, daa2d {r['step_daa2d_ms']:.1f} ms, RSS {r['rss_mb']:.0f} MB",
-              flush=True)
+        est = " (est. from one 32-density chunk)" if r["products_estimated"] else ""
+        print(f"N {r['N']:6d} K {r['K']} m {r['m']}: set-up {r['setup_s']:.0f} s = near {r['near_s']:.1f} s "
+              f"({r['near_pairs']} pairs) + basis {r['basis_s']:.1f} s + G V, H V {r['products_s']:.0f} s{est} "
+              f"+ Ritz {r['ritz_s']:.1f} s + lam_c {r['complement_s']:.1f} s (ILU {r['ilu_s']:.1f} s, L solve "
+              f"{r['L_s']:.2f} s, {r['L_fmm']} FMM); step daa2 {r['step_daa2_ms']:.1f} ms, daa2d "
+              f"{r['step_daa2d_ms']:.1f} ms; RSS {r['rss_mb']:.0f} MB", flush=True)
     if len(rows) >= 2:
         N = np.log([r["N"] for r in rows])
-        for key in ("near_s", "fmm_s", "L_s", "step_daa2_ms", "step_daa2d_ms", "rss_mb"):
+        for key in ("near_s", "basis_s", "products_s", "L_s", "setup_s", "step_daa2_ms", "step_daa2d_ms", "rss_mb"):
             slope = np.polyfit(N, np.log([r[key] for r in rows]), 1)[0]
             print(f"fitted exponent of {key}: N^{slope:.2f}")
 
