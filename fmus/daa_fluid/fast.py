@@ -46,7 +46,8 @@ from . import bem
 
 _4PI = 4.0 * np.pi
 _DENSE_BASIS = 4000    # smooth_basis: dense LAPACK up to this many panels, ARPACK beyond
-_CHUNK = 32            # densities per block FMM call (FMM3D nd): the per-density cost levels off past ~16
+_CHUNK = 16            # densities per block FMM call (FMM3D nd): the per-density cost levels off past ~16,
+                       # its expansions' memory grows with nd
 
 __all__ = ["FastGH", "ReducedOperator", "reduced_operator", "cached_reduced_operator", "smooth_basis",
            "ritz_pairs"]
@@ -257,8 +258,8 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
     method "ritz" (default): Rayleigh-Ritz on the ``ceil(oversample * modes)`` smoothest panel functions
     (``smooth_basis``), from block FMM products G V, H V (``ritz_pairs``; 2 m FMM densities, no solves);
     "lanczos": ARPACK on the fast mat-vecs (two GMRES solves per mat-vec, ~36 FMM calls per mode; the
-    reference, exact to ~eps). eps: FMM precision, default 1e-4 (ritz; its own error is ~1e-4 of
-    lam_max) or 1e-6 (lanczos). complement "lam_c" (default): the modes not kept follow the order at
+    reference, exact to ~eps). eps: FMM precision, default 1e-3 (ritz: the same eigenvalue and DAA errors
+    as at 1e-5 on the shipped cylinder, its own error dominating) or 1e-6 (lanczos). complement "lam_c" (default): the modes not kept follow the order at
     their mean eigenvalue (``complement_eigenvalue``, ``probes`` L solves); "pwa": at the plane-wave
     limit. tol: eigsh's relative tolerance for "lanczos" (default 100 eps). Raises
     ValueError for a wrongly oriented or open surface (sum_j H_ij far from 4 pi, as
@@ -269,7 +270,7 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
         raise ValueError(f"method: expected 'ritz' or 'lanczos', got {method!r}")
     if complement not in ("lam_c", "pwa"):
         raise ValueError(f"complement: expected 'lam_c' or 'pwa', got {complement!r}")
-    eps = (1e-4 if method == "ritz" else 1e-6) if eps is None else eps
+    eps = (1e-3 if method == "ritz" else 1e-6) if eps is None else eps
     if not oversample >= 1:
         raise ValueError(f"oversample: expected >= 1 (basis size / modes), got {oversample!r}")
     op = FastGH(mesh, eps=eps, **quad)

@@ -10,7 +10,7 @@ Per size (sphere a = 1, K = min(--modes, N/4), basis m = 1.5 K, each size in its
 ru_maxrss is that size's peak), the default set-up's phases:
   near      FastGH set-up: the near-field quadrature (bem.near_field) + sparse matrices;
   basis     smooth_basis (the m lowest Laplace-Beltrami modes: LAPACK up to 4,000 panels, ARPACK beyond);
-  products  G V and H V by block FMM (2 m densities); above --full-max panels one 32-density chunk of
+  products  G V and H V by block FMM (2 m densities); above --full-max panels one 16-density chunk of
             each is timed and scaled to m (printed "est.");
   ritz      the K x K... m x m Rayleigh-Ritz (0 where the products are estimated);
   lam_c     the complement eigenvalue: the ILU preconditioner + 4 L solves (one timed);
@@ -247,7 +247,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2000, 8000])
     ap.add_argument("--modes", type=int, default=400)
-    ap.add_argument("--eps", type=float, default=1e-4)
+    ap.add_argument("--eps", type=float, default=1e-3)
     ap.add_argument("--full-max", type=int, default=2500,
                     help="largest N whose G V, H V products are run in full (beyond: one chunk, extrapolated)")
     ap.add_argument("--threads", type=int, default=1,
@@ -290,7 +290,7 @@ def main():
             break
         r = json.loads(res.stdout.strip().splitlines()[-1])
         rows.append(r)
-        est = " (est. from one 32-density chunk)" if r["products_estimated"] else ""
+        est = " (est. from one 16-density chunk)" if r["products_estimated"] else ""
         print(f"N {r['N']:6d} K {r['K']} m {r['m']}: set-up {r['setup_s']:.0f} s = near {r['near_s']:.1f} s "
               f"({r['near_pairs']} pairs) + basis {r['basis_s']:.1f} s + G V, H V {r['products_s']:.0f} s{est} "
               f"+ Ritz {r['ritz_s']:.1f} s + lam_c {r['complement_s']:.1f} s (ILU {r['ilu_s']:.1f} s, L solve "
