@@ -117,7 +117,7 @@ def study():
     print("eps study: 216-panel sphere, K = 16: max |lam - lam_dense| / lam_max, FMM calls, s")
     for eps in (1e-4, 1e-5, 1e-6):
         t0 = time.perf_counter()
-        r = fast.reduced_operator(m, modes=16, eps=eps)
+        r = fast.reduced_operator(m, modes=16, eps=eps, method="lanczos", complement="pwa")
         print(f"  eps {eps:.0e}: {np.abs(r.lam - d.lam[-16:]).max() / d.lam.max():.2e}  "
               f"{r.info['fmm_calls']} FMM  {time.perf_counter() - t0:.1f} s", flush=True)
     m = sphere(1.0, 1000, kind="quad")

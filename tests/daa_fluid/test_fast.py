@@ -186,6 +186,10 @@ def test_bad_input_named():
         fast.reduced_operator(m.flipped(), modes=4, eps=1e-4)
     with pytest.raises(ValueError, match="eps"):
         fast.FastGH(m, eps=0.0)
+    for kw, name in ((dict(method="arnoldi"), "method"), (dict(oversample=0.5), "oversample"),
+                     (dict(complement="static"), "complement")):
+        with pytest.raises(ValueError, match=name):
+            fast.reduced_operator(m, modes=4, **kw)
 
 
 def test_cache_reuses_same_mesh_and_parameters(tmp_path):
