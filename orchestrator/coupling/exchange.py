@@ -101,6 +101,7 @@ class MotionMap:
             self._uv_s = np.zeros((3 * structure.n, 2))
             self._uvn_f = np.zeros((n, 2))
         self.u_s = self.v_s = None
+        self._U_end = np.zeros_like(self.current()[0])   # scratch of send_end_state
 
     def read(self) -> None:
         """Read the structure's motion and map it to the elements (the new motion)."""
@@ -153,6 +154,15 @@ class MotionMap:
             else:
                 values[vec] = x
         self.fluid.set_many(values)
+
+    def send_end_state(self, dt: float) -> None:
+        """Send the current motion (u1, v1), a state at the end of the step [t, t + dt] (s), in the form
+        a fluid that holds its input over the step (velocity V, displacement U + (tau - t) V) needs
+        to end the step there: V = v1, U = u1 - dt v1 (U = u(t) + O(dt^2); docs/coupling.md §4)."""
+        u1, v1 = self.current()
+        np.multiply(v1, -dt, out=self._U_end)
+        self._U_end += u1
+        self.send(self._U_end, v1)
 
     def normal_displacement(self, out=None) -> np.ndarray:
         """Normal displacement u.nc at the fluid elements (m) of the current motion."""

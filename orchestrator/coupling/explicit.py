@@ -7,7 +7,8 @@ One communication step [t, t+dt], ``sequence="fluid_first"`` (the paper's):
     (e,f) structure.doStep with the loads at t+dt                                    -> motion(t+dt)
     (g) map the motion to the fluid element centroids (used by the next step)
 ``sequence="structure_first"``: the structure steps first with the loads at t, then the fluid with the
-motion at t+dt.
+motion at t+dt, (u1, v1), sent as V = v1, U = u1 - dt v1 so that a fluid holding it (displacement
+U + (tau - t) V) ends the step at u1 (MotionMap.send_end_state; docs/coupling.md §4).
 
 ``predictor="linear"`` (the default; ``"none"``: the lagged value, first order): the unit that steps
 second gets its input from the last two steps instead of the lagged value. Fluid first: the fluid
@@ -132,7 +133,8 @@ class SerialExplicit:
             s.do_step(t, dt)
             timers.structure += time.perf_counter() - tic
             motion.read()
-            motion.accept()
+            motion.accept(send=False)
+            motion.send_end_state(dt)     # the motion at t + dt, reached at the step end
             tic = time.perf_counter()
             f.do_step(t, dt)
             timers.fluid += time.perf_counter() - tic

@@ -12,7 +12,8 @@ The fluid gets the iterate X = (u1, v1) in the form a fluid that holds its motio
     V = v1,   U = u1 - dt v1        (U + dt V = u1; U = u(t) + O(dt^2) on the converged step)
 
 so its wall reaches the structure's position and velocity at t+dt, and its pressure there carries
-the dashpot of v(t+dt) (sending U = u1 made the wall lead the structure by dt v1: docs/coupling.md §4).
+the dashpot of v(t+dt) (MotionMap.send_end_state; sending U = u1 made the wall lead the structure
+by dt v1: docs/coupling.md §4).
 
 Both FMUs are saved at t (fmi2GetFMUstate) and restored before every repeat (fmi2SetFMUstate). The
 first iterate is the motion at t. The next iterates come from an accelerator
@@ -98,18 +99,6 @@ class ImplicitCoupling:
         o = self.options
         self.accelerator = make_accelerator(o.accelerator, o.omega, o.reuse)
         self.convergence = RelativeConvergence(o.tol_motion, o.tol_pressure)
-        self._U = None            # scratch: the displacement input sent with the iterate
-
-    def send_motion(self, motion, dt: float) -> None:
-        """Send the fluid the current iterate (u1, v1) (the motion map's current motion, vectors at
-        the elements, m and m/s) as V = v1, U = u1 - dt v1, so that a fluid holding its input ends
-        the step at u1 with velocity v1 (module docstring)."""
-        u1, v1 = motion.current()
-        if self._U is None or self._U.shape != u1.shape:
-            self._U = np.empty_like(u1)
-        np.multiply(v1, -dt, out=self._U)
-        self._U += u1
-        motion.send(self._U, v1)
 
     def held_pressure(self, p_new, p_old):
         """The structure held the converged pressure at t + dt."""
@@ -150,7 +139,7 @@ class ImplicitCoupling:
                     f.set_state(saved_f)
                     s.set_state(saved_s)
                 motion.set_vector(X)
-                self.send_motion(motion, dt)
+                motion.send_end_state(dt)
                 f.do_step(t, dt)
                 loads.transfer()
                 s.do_step(t, dt)

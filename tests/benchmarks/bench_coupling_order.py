@@ -28,6 +28,14 @@ the former fluid count -sum A (p_n + p_{n+1})/2 V dt on the velocity V the fluid
 from the exchange (docs/coupling.md §3.1 "Energy accounting"); and the run's wall time.
 
     python tests/benchmarks/bench_coupling_order.py --energy --end 5e-4 --dts 1e-6 5e-7 2.5e-7
+
+``--implicit-order``: implicit coupling (IQN-ILS) on the Taylor plate above at ``--dts`` (errors
+against the closed form, observed order), then on the coarse longitudinal cylinder to ``--end``
+(2e-4 recommended) at dt = 2, 1, 0.5, 0.25 us: the probe histories' and E_kin's self-convergence
+(max difference between successive dt relative to the peak, observed order) and the largest
+|W - (E_kin + E_int)| / peak energy of the interface work and of W_fluid (docs/coupling.md §4).
+
+    python tests/benchmarks/bench_coupling_order.py --implicit-order --end 2e-4
 """
 from __future__ import annotations
 
@@ -49,9 +57,10 @@ from orchestrator.run import run_case  # noqa: E402
 M, P0, THETA = 50.0, 2.0e6, 3.0e-4
 
 
-def errors(dt, predictor, cache, tmp, order="fluid_first"):
-    path = Path(tmp) / f"t_{order}_{predictor}_{dt:.3g}.toml"
-    path.write_text(taylor_case(M, dt, P0=P0, theta=THETA, predictor=predictor, order=order))
+def errors(dt, predictor, cache, tmp, order="fluid_first", scheme="explicit"):
+    path = Path(tmp) / f"t_{order}_{predictor}_{scheme}_{dt:.3g}.toml"
+    text = taylor_case(M, dt, P0=P0, theta=THETA, predictor=predictor, order=order)
+    path.write_text(text.replace("[coupling]\n", f'[coupling]\nscheme = "{scheme}"\n'))
     case = load_case(path, output_dir=Path(tmp) / f"out_{order}_{predictor}_{dt:.3g}")
     summary = run_case(case, cache=cache, progress=False)
     with open_results(summary["results"]) as f:
@@ -184,12 +193,59 @@ def energy(args, cache):
         Master.step = step
 
 
+def implicit_order(args, cache):
+    """Implicit coupling's order: Taylor plate (closed form), coarse cylinder (self-convergence)."""
+    import numpy as np
+
+    with tempfile.TemporaryDirectory() as tmp:
+        print("Taylor plate, implicit (IQN-ILS): dt, err v*, err t* (observed order)")
+        prev = None
+        for dt in args.dts:
+            e = errors(dt, None, cache, tmp, scheme="implicit")
+            rates = "" if prev is None else " ".join(f"{math.log2(abs(p) / abs(x)):.2f}"
+                                                     for p, x in zip(prev, e))
+            print(f"  {dt:8.1e} {e[0]:+.3e} {e[1]:+.3e} {rates}")
+            prev = e
+        name, runs = "paper_5_1_longitudinal", {}
+        for dt in (2e-6, 1e-6, 5e-7, 2.5e-7):
+            case = load_case(name, output_dir=Path(tmp) / f"i_{dt}")
+            ch = {"coupling.dt": dt, "time.end": args.end, "output.plots": False,
+                  "output.fields": False, "output.snapshots": [],
+                  "output.every": max(1, int(round(1e-6 / dt))),       # every 1 us from 1 us down
+                  "structure.mesh": {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
+                                     "element_size": args.element_size},
+                  "coupling.scheme": "implicit",
+                  "coupling.implicit": {"accelerator": "iqn-ils", "reuse": 3}}
+            summary = run_case(case.replace(ch), cache=cache, progress=False)
+            with open_results(summary["results"]) as f:
+                r = {k: f["probes"][k][:] for k in f["probes"] if "p_inc" not in k}
+                r.update({k: f["energy"][k][:] for k in f["energy"]})
+                r["t"] = f["time"][:]
+            es = r["E_kin"] + r["E_int"]
+            gap = {k: np.abs(r[k] - es).max() / np.abs(es).max() for k in ("W_interface", "W_fluid")}
+            print(f"{name} dt {dt:.3g}: interface {gap['W_interface']:.2e}  W_fluid {gap['W_fluid']:.2e}"
+                  f"  iterations {summary['iterations']['mean']:.2f}  wall {summary['wall_time']:.1f} s")
+            runs[dt] = r
+        dts = (1e-6, 5e-7, 2.5e-7)
+        t = runs[dts[0]]["t"]
+        for k in [k for k in runs[dts[0]] if k not in ("t", "E_int", "W_fluid", "W_interface",
+                                                        "W_ext", "E_plastic")]:
+            if k not in runs[dts[-1]] or runs[dts[-1]][k].ndim != 1:
+                continue
+            y = [np.interp(t, runs[d]["t"], runs[d][k]) for d in dts]
+            pk = np.abs(y[-1]).max()
+            d1, d2 = np.abs(y[0] - y[1]).max() / pk, np.abs(y[1] - y[2]).max() / pk
+            print(f"  {k:12s} self-convergence 1 - 0.5 us {d1:.2e}, 0.5 - 0.25 us {d2:.2e} "
+                  f"(order {math.log2(d1 / d2):.2f})")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--dts", type=float, nargs="+", default=[8e-7, 4e-7, 2e-7, 1e-7])
     ap.add_argument("--cylinders", action="store_true")
     ap.add_argument("--cylinder-order", action="store_true")
     ap.add_argument("--energy", action="store_true")
+    ap.add_argument("--implicit-order", action="store_true")
     ap.add_argument("--element-size", type=float, default=0.05)
     ap.add_argument("--end", type=float, default=2e-3)
     args = ap.parse_args()
@@ -200,6 +256,8 @@ def main():
         return cylinder_order(args, cache)
     if args.energy:
         return energy(args, cache)
+    if args.implicit_order:
+        return implicit_order(args, cache)
     _, t_star, v_star = closed_form(M, P0=P0, theta=THETA)
     print(f"Taylor plate m = {M} kg/m2, P0 = {P0:.3g} Pa, theta = {THETA:.3g} s: "
           f"v* = {v_star:.6f} m/s at t* = {t_star * 1e6:.3f} us")
