@@ -417,7 +417,7 @@ def test_array_only_pair_gives_bit_identical_results(ours, array_only):
             runs[kind, channels] = hist
             m.close()
     ref = runs["per-item", "real"]
-    assert np.abs(ref[-1]).max() > 1e5 and np.abs(ref[0]).max() > 0.1      # loaded, real geometry
+    assert max(np.abs(h).max() for h in ref[1:]) > 1e5 and np.abs(ref[0]).max() > 0.1   # loaded (p, Pa), real geometry
     for key, hist in runs.items():
         assert all(np.array_equal(a, b) for a, b in zip(hist, ref)), key
 

@@ -41,9 +41,15 @@ def test_plots_and_summary(short_run):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "completed" and s["steps"] == 60
     assert set(s["timers"]) >= {"fluid", "structure", "mapping", "exchange", "setup"}
-    # the channel each time-varying field travelled by: ours offer memory channels for all of them
-    assert s["channels"]["structure"] == {"f": "memory", "p": "memory", "u": "memory", "v": "memory"}
-    assert set(s["channels"]["fluid"].values()) == {"memory"} and "vn" in s["channels"]["fluid"]
+    # the channel each field travelled by: ours offer memory channels for every time-varying one;
+    # below 10,000 items the geometry (and m_area) are per-item Reals (array-only above it)
+    geometry = {"structure": ("x0", "n0", "area", "m_area"), "fluid": ("xc", "nc", "area")}
+    for role, fixed in geometry.items():
+        ch = s["channels"][role]
+        assert {ch[k] for k in fixed if k in ch} == {"real"}, (role, ch)
+        assert {v for k, v in ch.items() if k not in fixed} == {"memory"}, (role, ch)
+    assert set(s["channels"]["structure"]) - set(geometry["structure"]) == {"f", "p", "u", "v"}
+    assert "vn" in s["channels"]["fluid"]
     assert s["probes"]["head_uz"]["peak"] > 0
     assert s["force_balance"]["max_rel"] < 1e-12        # conservative loads
     assert "interface_work_vs_structure_energy_rel" in s["energy"]
