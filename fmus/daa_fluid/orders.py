@@ -114,6 +114,27 @@ class _PsiOrder(Order):
             st["yc"], st["ydc"] = np.zeros(k), np.zeros(k)  # the kept modes' part of it (subtracted)
             st["xc"], st["xdc"] = np.zeros(m), np.zeros(m)  # all modes at lam_c, physical
 
+    def _integrate(self, keys, lam, tag, h, U):
+        """Advance the state st[keys] of modes with eigenvalue(s) lam [m] over one sub-step h under the
+        inputs U (rows in time order); ``tag`` keys the cached coefficients."""
+        raise NotImplementedError
+
+    def advance(self, um, xim, h):
+        """The kept modes (modal, inputs projected); with a reduced operator's lam_c also its complement:
+        all modes at lam_c (physical, from um) minus the kept modes' lam_c part (modal, from the
+        projected inputs), docs/bem.md §8."""
+        f = self.f
+        st = f._state
+        uh = f._project("u", um)
+        self._integrate(("y", "yd"), f._lam, "modes", h, uh)
+        lc = _lam_c(f)
+        if lc is None:
+            st["chi"] = f._physical("chi", st["y"])
+            return
+        self._integrate(("yc", "ydc"), lc, "lam_c", h, uh)
+        self._integrate(("xc", "xdc"), lc, "lam_c", h, um)
+        st["chi"] = f._physical("chi", st["y"] - st["yc"]) + st["xc"]
+
     def scattered(self, us, xis, dudt):
         f = self.f
         return f.rho * f.c * us + f._state["chi"]
@@ -131,28 +152,16 @@ class DAA1(_PsiOrder):
     name = "daa1"
     complement_lam_c = True
 
-    def advance(self, um, xim, h):
+    def _integrate(self, keys, lam, tag, h, U):
         """lam psi' + c psi = -rho c^2 u^ with u^ constant per sub-step: psi <- E psi - (1 - E) rho c u^."""
         f = self.f
         st = f._state
-        lam, c = f._lam, f.c
-        E = f._coeff("daa1", h, lambda: np.exp(-c * h / lam))
-        uh = f._project("u", um)
-        y = st["y"]
-        for j in range(um.shape[0]):
-            y = E * y - (1.0 - E) * (f.rho * c) * uh[j]
-        st["y"] = y
-        lc = _lam_c(f)
-        if lc is None:
-            st["chi"] = f._physical("chi", y)
-            return
-        Ec = math.exp(-c * h / lc)
-        yc, xc = st["yc"], st["xc"]
-        for j in range(um.shape[0]):
-            yc = Ec * yc - (1.0 - Ec) * (f.rho * c) * uh[j]
-            xc = Ec * xc - (1.0 - Ec) * (f.rho * c) * um[j]
-        st["yc"], st["xc"] = yc, xc
-        st["chi"] = f._physical("chi", y - yc) + xc
+        c = f.c
+        E = f._coeff((self.name, tag), h, lambda: np.exp(-c * h / lam))
+        y = st[keys[0]]
+        for j in range(U.shape[0]):
+            y = E * y - (1.0 - E) * (f.rho * c) * U[j]
+        st[keys[0]] = y
 
 
 def _osc(f, h, beta):
@@ -165,30 +174,18 @@ class DAA2(_PsiOrder):
     name = "daa2"
     complement_lam_c = True
 
-    def advance(self, um, xim, h):
-        """Modal oscillators, exact for u_s constant per sub-step."""
+    def _integrate(self, keys, lam, tag, h, U):
+        """Modal oscillators psi'' + c/lam psi' + c^2/lam^2 psi = -rho c^3/lam^2 u^, exact for u^ constant
+        per sub-step."""
         f = self.f
         st = f._state
-        lam, c = f._lam, f.c
-        osc = _osc(f, h, 1.0)
-        uh = f._project("u", um)
-        F = -f.rho * c**3 / lam**2 * uh
-        y, yd = st["y"], st["yd"]
-        for j in range(um.shape[0]):
+        c = f.c
+        osc = f._coeff((self.name, tag), h, lambda: _Oscillator(0.5 * c / lam, c / lam, h))
+        F = -f.rho * c**3 / lam**2 * U
+        y, yd = st[keys[0]], st[keys[1]]
+        for j in range(U.shape[0]):
             y, yd = osc.step(y, yd, F[j], F[j])
-        st["y"], st["yd"] = y, yd
-        lc = _lam_c(f)
-        if lc is None:
-            st["chi"] = f._physical("chi", y)
-            return
-        oc = f._coeff("osc-c", h, lambda: _Oscillator(0.5 * c / lc, c / lc, h))
-        b = -f.rho * c**3 / lc**2
-        yc, ydc, xc, xdc = st["yc"], st["ydc"], st["xc"], st["xdc"]
-        for j in range(um.shape[0]):
-            yc, ydc = oc.step(yc, ydc, b * uh[j], b * uh[j])
-            xc, xdc = oc.step(xc, xdc, b * um[j], b * um[j])
-        st["yc"], st["ydc"], st["xc"], st["xdc"] = yc, ydc, xc, xdc
-        st["chi"] = f._physical("chi", y - yc) + xc
+        st[keys[0]], st[keys[1]] = y, yd
 
 
 class DAA2D(_PsiOrder):
