@@ -294,19 +294,11 @@ class IncidentWave:
 
     def velocity(self, x, t):
         """Incident fluid-particle velocity (m, 3) [m/s], with afterflow for spherical waves."""
-        x = _points(x)
-        u = self._direct(x, t)[1]
-        if self.free_surface is not None:
-            u = u - self._reflect(self._direct(self._mirror(x), t)[1])
-        return u
+        return self.sample(x, t)[1]
 
     def displacement(self, x, t):
         """Incident fluid-particle displacement (m, 3) [m]: time integral of ``velocity`` from before arrival."""
-        x = _points(x)
-        d = self._direct(x, t)[2]
-        if self.free_surface is not None:
-            d = d - self._reflect(self._direct(self._mirror(x), t)[2])
-        return d
+        return self.sample(x, t)[2]
 
     def sample(self, x, t):
         """(pressure, velocity, displacement) at once (cheaper than three calls)."""
