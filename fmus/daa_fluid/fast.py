@@ -46,6 +46,9 @@ from . import bem
 
 _4PI = 4.0 * np.pi
 _DENSE_BASIS = 4000    # smooth_basis: dense LAPACK up to this many panels, ARPACK beyond
+#: relative spectral gap at which smooth_basis may cut its span (W is exact to round-off: its
+#: symmetry degeneracies agree to ~1e-13, discretization splittings are far above 1e-6)
+_BASIS_GAP = 1e-6
 _CHUNK = 16            # densities per block FMM call (FMM3D nd): the per-density cost levels off past ~16,
                        # its expansions' memory grows with nd
 
@@ -205,6 +208,21 @@ def complement_eigenvalue(apply_L, A, Phi, probes=4, seed=0):
     return num / den
 
 
+def cut_at_gap(values, k, rel):
+    """The largest count k' <= k such that the k' leading ``values`` (sorted so that the kept ones
+    come first) end at a relative gap above ``rel``: |v[k'-1] - v[k']| > rel max(|v[k'-1]|, |v[k']|).
+    A cut inside a (numerically) degenerate set would keep an arbitrary direction of its eigenspace,
+    one that a last-bit difference can turn; ``values`` must hold at least k + 1 entries (else k)."""
+    v = np.asarray(values, float)
+    if v.size <= k:
+        return int(k)
+    for kk in range(int(k), 0, -1):
+        a, b = v[kk - 1], v[kk]
+        if abs(a - b) > rel * max(abs(a), abs(b)):
+            return kk
+    raise ValueError(f"no spectral gap above {rel:g} among the first {k + 1} eigenvalues")
+
+
 def smooth_basis(mesh, m):
     """The ``m`` smoothest panel functions of the mesh: the lowest eigenvectors (N, m), A-orthonormal,
     of its cell-centred finite-volume Laplace-Beltrami operator W v = mu A v, with W the graph
@@ -226,19 +244,25 @@ def smooth_basis(mesh, m):
     Wg = sp.coo_matrix((np.r_[w, w], (np.r_[pair[:, 0], pair[:, 1]], np.r_[pair[:, 1], pair[:, 0]])),
                        shape=(N, N)).tocsr()
     W = sp.diags(np.asarray(Wg.sum(axis=1)).ravel()) - Wg
+    k = min(int(m) + 1, N - 1)  # one more, to cut the span at a gap of the spectrum (cut_at_gap)
     if N <= _DENSE_BASIS:       # LAPACK is faster than ARPACK with ~2m Lanczos vectors here
-        return sla.eigh(W.toarray(), np.diag(A), subset_by_index=(0, int(m) - 1))[1]
-    mu, V = spla.eigsh(W.tocsc(), k=int(m), M=sp.diags(A).tocsc(), sigma=-1.0 / A.sum(), which="LM",
-                       v0=np.sqrt(A) / np.linalg.norm(np.sqrt(A)))
-    return V[:, np.argsort(mu)]
+        mu, V = sla.eigh(W.toarray(), np.diag(A), subset_by_index=(0, k - 1))
+    else:
+        mu, V = spla.eigsh(W.tocsc(), k=k, M=sp.diags(A).tocsc(), sigma=-1.0 / A.sum(), which="LM",
+                           v0=np.sqrt(A) / np.linalg.norm(np.sqrt(A)))
+        order = np.argsort(mu)
+        mu, V = mu[order], V[:, order]
+    return V[:, :cut_at_gap(mu, int(m), _BASIS_GAP)]
 
 
-def ritz_pairs(op, V, K, GV=None, HV=None):
+def ritz_pairs(op, V, K, GV=None, HV=None, gap=None):
     """The K largest Ritz pairs of L_s = A^-1 S on span(V) (V (N, m), m >= K), from the block products
     G V and H V only (no solves; ``GV``, ``HV`` if already computed): L V ~ V X with X the Galerkin
     solution of (V^T A H V) X = V^T A G V (exact when span(V) is invariant under L), then
-    V^T S V = sym(V^T A V X) and the symmetric pencil (V^T S V, V^T A V). Returns lam (K,) m ascending
-    and Phi (N, K), Phi^T A Phi = I."""
+    V^T S V = sym(V^T A V X) and the symmetric pencil (V^T S V, V^T A V). Returns lam (K',) m ascending
+    and Phi (N, K'), Phi^T A Phi = I, K' <= K the largest count ending at a relative gap of the Ritz
+    values above ``gap`` (default 10 x the FMM precision, which splits exact degeneracies by about it):
+    never a cut inside a degenerate set (``cut_at_gap``)."""
     A = op.A
     AV = A[:, None] * V
     Mv = V.T @ AV
@@ -248,17 +272,19 @@ def ritz_pairs(op, V, K, GV=None, HV=None):
     X = np.linalg.solve(AV.T @ HV, AV.T @ GV)
     Sv = Mv @ X
     lam, Y = sla.eigh(0.5 * (Sv + Sv.T), Mv)
+    K = cut_at_gap(lam[::-1], K, 10.0 * op.eps if gap is None else gap)
     return lam[-K:], V @ Y[:, -K:]
 
 
 def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5, complement="lam_c",
                      probes=4, tol=None, check=True, **quad):
-    """The ``modes`` largest eigenpairs of L_s = A^-1 S, S = 1/2 (A L + L^T A) (module docstring).
+    """The ``modes`` largest eigenpairs of L_s = A^-1 S, S = 1/2 (A L + L^T A) (module docstring), or
+    as many fewer as end the kept set at a spectral gap (``cut_at_gap``; ``info["modes"]``).
 
     method "ritz" (default): Rayleigh-Ritz on the ``ceil(oversample * modes)`` smoothest panel functions
     (``smooth_basis``), from block FMM products G V, H V (``ritz_pairs``; 2 m FMM densities, no solves);
     "lanczos": ARPACK on the fast mat-vecs (two GMRES solves per mat-vec, ~36 FMM calls per mode; the
-    reference, exact to ~eps). eps: FMM precision, default 1e-3 (ritz: the same eigenvalue and DAA errors
+    reference, exact to ~eps; single-vector Lanczos may miss a copy of an exactly degenerate eigenvalue). eps: FMM precision, default 1e-3 (ritz: the same eigenvalue and DAA errors
     as at 1e-5 on the shipped cylinder, its own error dominating) or 1e-6 (lanczos). complement "lam_c" (default): the modes not kept follow the order at
     their mean eigenvalue (``complement_eigenvalue``, ``probes`` L solves); "pwa": at the plane-wave
     limit. tol: eigsh's relative tolerance for "lanczos" (default 100 eps). Raises
@@ -287,12 +313,14 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
     if method == "ritz":
         m = min(N - 2, int(np.ceil(oversample * K)))
         V = smooth_basis(mesh, m)
+        basis = V.shape[1]
         phases["basis"] = time.perf_counter() - t1
         t1 = time.perf_counter()
         lam, Phi = ritz_pairs(op, V, K)
         del V
         phases["ritz"] = time.perf_counter() - t1
     else:
+        basis = None
         sa, isa = np.sqrt(A), 1.0 / np.sqrt(A)
 
         def sym(v):                                       # A^-1/2 S A^-1/2 v
@@ -300,9 +328,11 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
             return isa * 0.5 * (A * op.L(w) + op.LT(A * w))
 
         T = spla.LinearOperator((N, N), matvec=sym, dtype=float)
-        lam, V = spla.eigsh(T, k=K, which="LA", tol=100 * eps if tol is None else tol,
-                            v0=sa / np.linalg.norm(sa))
-        order = np.argsort(lam)
+        tol = 100 * eps if tol is None else tol
+        lam, V = spla.eigsh(T, k=min(K + 1, N - 2), which="LA", tol=tol, v0=sa / np.linalg.norm(sa))
+        order = np.argsort(lam)[::-1]                      # descending: the kept ones first
+        k = cut_at_gap(lam[order], K, 10.0 * eps)          # never inside a degenerate set (as ritz_pairs)
+        order = order[:k][::-1]
         lam, Phi = lam[order], V[:, order] * isa[:, None]
         phases["eigsh"] = time.perf_counter() - t1
     if check:
@@ -312,7 +342,7 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
         t1 = time.perf_counter()
         lam_c = complement_eigenvalue(op.L, A, Phi, probes=probes)
         phases["complement"] = time.perf_counter() - t1
-    info = {"modes": K, "lam_c": lam_c, "eps": eps, "method": method, "fmm_calls": op.n_fmm, "fmm_densities": op.n_densities,
+    info = {"modes": int(lam.size), "modes_asked": K, "basis": basis, "lam_c": lam_c, "eps": eps, "method": method, "fmm_calls": op.n_fmm, "fmm_densities": op.n_densities,
             "near_pairs": op.n_near, "seconds": time.perf_counter() - t0, "seconds_by_phase": phases}
     return ReducedOperator(A, lam, Phi, h_rowsum, lam_c, info)
 

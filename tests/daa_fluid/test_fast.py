@@ -113,7 +113,9 @@ def test_ritz_spectrum_and_added_masses_match_dense(small_sphere, ritz):
     A-orthonormal, and the translation added masses within 1e-3 of the dense ones (n = 1 kept)."""
     m, _, _, dense, _ = small_sphere
     lam_d = dense.lam[-K:]
-    assert ritz.info["method"] == "ritz" and ritz.info["fmm_densities"] == 2 * 24
+    # the basis: the 1.5 K = 24 smoothest functions, or fewer to end at a gap of their spectrum
+    assert ritz.info["method"] == "ritz" and ritz.info["fmm_densities"] == 2 * ritz.info["basis"] <= 2 * 24
+    assert ritz.lam.size == ritz.info["modes"] == K
     assert np.abs(ritz.lam - lam_d).max() < 1e-3 * lam_d.max()
     law = np.concatenate([np.full(2 * n + 1, 1.0 / (n + 1)) for n in range(4)])[::-1]
     assert np.abs(np.abs(ritz.lam - law) - np.abs(lam_d - law)).max() < 1e-3
@@ -192,11 +194,29 @@ def test_bad_input_named():
             fast.reduced_operator(m, modes=4, **kw)
 
 
+def test_kept_modes_end_at_a_spectral_gap():
+    """A cut inside a degenerate set would keep an arbitrary direction of its eigenspace (one a last-bit
+    difference can turn): asked for 5 modes of a sphere (n = 0, the n = 1 triplet, one of n = 2) the
+    operator keeps the 4 that end at a gap (the default method; "lanczos" cuts its values the same way,
+    but single-vector ARPACK may miss a copy of an exactly degenerate eigenvalue, so what it returns
+    can look gapped where the spectrum is not)."""
+    assert fast.cut_at_gap([3.0, 2.0, 2.0, 1.0], 3, 1e-6) == 3
+    assert fast.cut_at_gap([3.0, 2.0, 2.0, 1.0], 2, 1e-6) == 1
+    assert fast.cut_at_gap([3.0, 2.0, 2.0, 1.0], 1, 1e-6) == 1
+    assert fast.cut_at_gap([3.0, 2.0, 2.0 + 1e-3, 1.0], 2, 1e-6) == 2
+    with pytest.raises(ValueError, match="no spectral gap"):
+        fast.cut_at_gap([2.0, 2.0], 1, 1e-6)
+    m = sphere(1.0, 96, kind="quad")
+    r = fast.reduced_operator(m, modes=5, eps=1e-4)
+    assert r.lam.size == r.info["modes"] == 4 and r.info["modes_asked"] == 5
+    assert r.lam.min() > 0.45 and r.lam.max() > 0.95
+
+
 def test_cache_reuses_same_mesh_and_parameters(tmp_path):
     m = sphere(1.0, 96, kind="quad")
     a = fast.cached_reduced_operator(m, tmp_path, modes=4, eps=1e-4)
     assert len(list(tmp_path.glob("fast-*.npz"))) == 1
     b = fast.cached_reduced_operator(m, tmp_path, modes=4, eps=1e-4)
     assert "cached" in b.info and np.array_equal(a.Phi, b.Phi) and np.array_equal(a.lam, b.lam)
-    c = fast.cached_reduced_operator(m, tmp_path, modes=5, eps=1e-4)
-    assert c.lam.size == 5 and len(list(tmp_path.glob("fast-*.npz"))) == 2
+    c = fast.cached_reduced_operator(m, tmp_path, modes=9, eps=1e-4)    # n <= 2: ends at a gap
+    assert c.lam.size == 9 and len(list(tmp_path.glob("fast-*.npz"))) == 2
