@@ -5,15 +5,15 @@ Same discretization as bem.py (constant panels, centroid collocation, normals in
 
     G q = FMM_1pt(G) q + C_G q,    H q = FMM_1pt(H) q + C_H q
 
-FMM_1pt: the 1-point (centroid, cell area vector) rule for every pair i != j, summed by the Flatiron
-FMM3D Laplace FMM (``fmm3dpy.lfmm3d``: charges A_j q_j for G, dipoles -a_j q_j for H, a_j the cell area
-vector) to relative precision ``eps``; C_G, C_H: sparse near-field corrections = (refined quadrature of
+FMM_1pt: the 1-point (centroid, cell area vector) rule for every pair i != j, summed by the FMMLIB3D
+Laplace FMM (``pyfmmlib.lfmm3dparttarg``: charges A_j q_j for G, dipoles of strength -q_j along a_j for H,
+a_j the cell area vector) to relative precision ``eps`` (``fmm_iprec``); C_G, C_H: sparse near-field corrections = (refined quadrature of
 ``bem.near_field``) - (1-point value) on the pairs with r_ij < eta_far d_j, plus the exact self terms
 (G_ii from ``bem.polygon_inverse_r_integral``, H_ii = 2 pi). Up to the FMM error this is bem.assemble_GH
-applied to a vector; ``G_block``/``H_block`` apply it to many vectors at once (FMM3D's ``nd``).
+applied to a vector; ``G_block``/``H_block`` apply it to many vectors, two per FMM call (complex densities).
 
 Transposes (for S = 1/2 (A L + L^T A)): (G^T q)_i = A_i sum_j q_j / r_ij (far) = A_i FMM(charges q),
-(H^T q)_i = a_i . sum_j q_j (x_i - x_j) / r_ij^3 (far) = -a_i . FMM-gradient(charges q), plus C^T.
+(H^T q)_i = a_i . sum_j q_j (x_i - x_j) / r_ij^3 (far) = a_i . FMM field (-gradient) of the charges q, plus C^T.
 L = H^-1 G: GMRES on H (second kind, 2 pi I + compact) with the incomplete LU of the near-field H (C_H
 with the diagonal; scipy.sparse.linalg.spilu, drop_tol 1e-3, fill factor 2) as preconditioner.
 
@@ -44,13 +44,10 @@ import scipy.sparse.linalg as spla
 
 from . import bem
 
-_4PI = 4.0 * np.pi
 _DENSE_BASIS = 4000    # smooth_basis: dense LAPACK up to this many panels, ARPACK beyond
 #: relative spectral gap at which smooth_basis may cut its span (W is exact to round-off: its
 #: symmetry degeneracies agree to ~1e-13, discretization splittings are far above 1e-6)
 _BASIS_GAP = 1e-6
-_CHUNK = 16            # densities per block FMM call (FMM3D nd): the per-density cost levels off past ~16,
-                       # its expansions' memory grows with nd
 
 __all__ = ["FastGH", "ReducedOperator", "reduced_operator", "cached_reduced_operator", "smooth_basis",
            "ritz_pairs"]
@@ -58,16 +55,30 @@ __all__ = ["FastGH", "ReducedOperator", "reduced_operator", "cached_reduced_oper
 
 def _fmm():
     try:
-        import fmm3dpy
+        import pyfmmlib
     except ImportError as exc:       # a declared dependency (pyproject.toml); say so rather than fail later
-        raise ImportError("the fast fluid operator needs fmm3dpy (pip install fmm3dpy)") from exc
-    return fmm3dpy
+        raise ImportError("the fast fluid operator needs pyfmmlib (pip install pyfmmlib)") from exc
+    return pyfmmlib
+
+
+#: (precision, FMMLIB3D's iprec): a requested relative precision eps gets the first row whose precision
+#: is <= eps, and that row's precision is the one the operator then has (FastGH.precision). Measured (max error over targets relative to the largest value): on the shipped
+#: 1,984-panel cylinder, G and H products 1e-3 to 3e-3 at iprec -1, 3e-6 to 2e-5 at 0, 1e-7 to 8e-7 at 1;
+#: on 50,000 points on a cylinder surface 4e-4, 1e-5, 3e-7 and 1e-10 at -1, 0, 1, 2. FMMLIB3D's own
+#: nominal tolerances (5e-2 ... 5e-7) are far looser; docs/bem.md §8.
+_IPREC = ((3e-3, -1), (3e-5, 0), (1e-6, 1), (1e-9, 2), (1e-12, 3), (0.0, 4))
+
+
+def fmm_iprec(eps):
+    """(precision, iprec): FMMLIB3D's ``iprec`` for the requested relative precision ``eps`` and the
+    precision it was measured to reach (<= eps, ``_IPREC``)."""
+    return next((e, ip) for e, ip in _IPREC if eps >= e)
 
 
 class FastGH:
     """Mat-vecs with G [m], H [-], G^T, H^T of bem.assemble_GH for one mesh, without forming them.
 
-    eps: FMM relative precision (FMM3D's ``eps``); eta_far, eta_near, near_level: bem.near_field's.
+    eps: FMM relative precision (``fmm_iprec``); eta_far, eta_near, near_level: bem.near_field's.
     Memory: O(N) for the FMM plus the near-field pairs (~ (eta_far d / h)^2 pi per panel, 4 arrays)."""
 
     def __init__(self, mesh, *, eps=1e-6, eta_far=4.0, eta_near=1.0, near_level=2):
@@ -80,7 +91,12 @@ class FastGH:
         self.N = N = x.shape[0]
         self.A = geom["A"]
         self.av = geom["area_vec"].sum(axis=1)                       # cell area vectors (N, 3)
-        self._src = np.ascontiguousarray(x.T)                        # (3, N) for fmm3dpy
+        self.precision, self.iprec = fmm_iprec(self.eps)             # reached (<= eps) and FMMLIB3D's flag
+        self._src = np.asfortranarray(x.T)                           # (3, N) for pyfmmlib
+        self._avF = np.asfortranarray(self.av.T)                     # its dipole directions
+        self._zeros = np.zeros(N, complex)
+        self._tg, self._z1 = np.zeros((3, 1), order="F"), np.zeros(1, complex)
+        self._z3 = np.zeros((3, 1), complex, order="F")
         ii, jj, g, h = bem.near_field(geom, eta_far=eta_far, eta_near=eta_near, near_level=near_level)
         d = x[ii] - x[jj]
         r = np.linalg.norm(d, axis=1)
@@ -97,28 +113,38 @@ class FastGH:
         self.n_fmm = 0                                               # FMM calls so far (cost counter)
         self.n_densities = 0                                         # of which block densities (G_block, H_block)
 
-    def _lfmm(self, **kw):
-        """FMM3D sums with the kernel 1/(4 pi r) (charges) and v.(x - y)/(4 pi r^3) (dipoles v)."""
+    def _lfmm(self, charges=None, dipstr=None, field=False):
+        """FMMLIB3D's sums over j != i of charges c_j / r_ij and dipoles s_j a_j.(x_i - x_j) / r_ij^3 (a_j
+        the cell area vectors), complex c, s (N,): two real densities at once as real and imaginary
+        parts. Returns the potential (N,) complex, and with ``field`` also -grad (3, N) complex."""
         self.n_fmm += 1
-        return _fmm().lfmm3d(eps=self.eps, sources=self._src, **kw)
+        z = self._zeros
+        ier, pot, fld, _, _ = _fmm().lfmm3dparttarg(
+            iprec=self.iprec, source=self._src, ifcharge=int(charges is not None),
+            charge=z if charges is None else np.asarray(charges, complex),
+            ifdipole=int(dipstr is not None), dipstr=z if dipstr is None else np.asarray(dipstr, complex),
+            dipvec=self._avF, ifpot=1, iffld=int(field), ntarget=0, target=self._tg, ifpottarg=0,
+            pottarg=self._z1, iffldtarg=0, fldtarg=self._z3)
+        if ier != 0 or pot.shape != (self.N,):
+            raise RuntimeError(f"fast fluid operator: the FMM (pyfmmlib lfmm3dparttarg) failed, ier = {ier}")
+        return (pot, fld) if field else pot
 
     def G(self, q):
         """G q, q (N,) -> (N,) [m * q]."""
-        return _4PI * self._lfmm(charges=self.A * q, pg=1).pot + self.CG @ q
+        return self._lfmm(charges=self.A * q).real + self.CG @ q
 
     def H(self, q):
         """H q [-]."""
-        dip = np.ascontiguousarray((-self.av * q[:, None]).T)
-        return _4PI * self._lfmm(dipvec=dip, pg=1).pot + self.CH @ q
+        return -self._lfmm(dipstr=q).real + self.CH @ q
 
     def GT(self, q):
         """G^T q."""
-        return _4PI * self.A * self._lfmm(charges=np.ascontiguousarray(q, float), pg=1).pot + self.CG.T @ q
+        return self.A * self._lfmm(charges=q).real + self.CG.T @ q
 
     def HT(self, q):
-        """H^T q."""
-        grad = self._lfmm(charges=np.ascontiguousarray(q, float), pg=2).grad      # (3, N)
-        return -_4PI * np.einsum("id,di->i", self.av, grad) + self.CH.T @ q
+        """H^T q: (H^T q)_i = a_i . sum_j q_j (x_i - x_j) / r_ij^3 = a_i . (FMM field of the charges q)."""
+        fld = self._lfmm(charges=q, field=True)[1].real                           # (3, N)
+        return np.einsum("id,di->i", self.av, fld) + self.CH.T @ q
 
     def _solve(self, apply, b, trans, x0, rtol):
         if self._lu is None:     # incomplete LU: the complete one fills in superlinearly (47 s at 8k panels)
@@ -143,24 +169,24 @@ class FastGH:
         """sum_j H_ij (N,) = H 1 (4 pi on a closed surface with normals into the fluid)."""
         return self.H(np.ones(self.N))
 
-    def G_block(self, Q, chunk=_CHUNK):
-        """G Q for the columns of Q (N, m), ``chunk`` densities per FMM call (FMM3D's ``nd``)."""
-        return self._block(Q, chunk, lambda q: {"charges": self.A[None, :] * q}, self.CG)
+    def G_block(self, Q):
+        """G Q for the columns of Q (N, m), two columns per FMM call (real and imaginary part)."""
+        return self._block(Q, lambda z: self._lfmm(charges=self.A * z), self.CG)
 
-    def H_block(self, Q, chunk=_CHUNK):
+    def H_block(self, Q):
         """H Q for the columns of Q (N, m), as ``G_block``."""
-        return self._block(Q, chunk, lambda q: {"dipvec": -self.av.T[None, :, :] * q[:, None, :]}, self.CH)
+        return self._block(Q, lambda z: -self._lfmm(dipstr=z), self.CH)
 
-    def _block(self, Q, chunk, dens, C):
+    def _block(self, Q, far, C):
         Q = np.asarray(Q, float)
-        out = np.empty_like(Q)
-        for k0 in range(0, Q.shape[1], chunk):
-            q = np.ascontiguousarray(Q[:, k0:k0 + chunk].T)                  # (nd, N)
-            kw = {k: np.ascontiguousarray(v[0] if q.shape[0] == 1 else v) for k, v in dens(q).items()}
-            if q.shape[0] > 1:
-                kw["nd"] = q.shape[0]
-            pot = self._lfmm(pg=1, **kw).pot.reshape(q.shape[0], -1)
-            out[:, k0:k0 + chunk] = _4PI * pot.T + C @ q.T
+        out = np.asarray(C @ Q)
+        for k0 in range(0, Q.shape[1], 2):
+            if k0 + 1 < Q.shape[1]:
+                f = far(Q[:, k0] + 1j * Q[:, k0 + 1])
+                out[:, k0] += f.real
+                out[:, k0 + 1] += f.imag
+            else:
+                out[:, k0] += far(Q[:, k0].astype(complex)).real
         self.n_densities += Q.shape[1]
         return out
 
@@ -261,7 +287,7 @@ def ritz_pairs(op, V, K, GV=None, HV=None, gap=None):
     solution of (V^T A H V) X = V^T A G V (exact when span(V) is invariant under L), then
     V^T S V = sym(V^T A V X) and the symmetric pencil (V^T S V, V^T A V). Returns lam (K',) m ascending
     and Phi (N, K'), Phi^T A Phi = I, K' <= K the largest count ending at a relative gap of the Ritz
-    values above ``gap`` (default 10 x the FMM precision, which splits exact degeneracies by about it):
+    values above ``gap`` (default 10 x the FMM precision reached, ``FastGH.precision``, which splits exact degeneracies by about it):
     never a cut inside a degenerate set (``cut_at_gap``)."""
     A = op.A
     AV = A[:, None] * V
@@ -272,7 +298,7 @@ def ritz_pairs(op, V, K, GV=None, HV=None, gap=None):
     X = np.linalg.solve(AV.T @ HV, AV.T @ GV)
     Sv = Mv @ X
     lam, Y = sla.eigh(0.5 * (Sv + Sv.T), Mv)
-    K = cut_at_gap(lam[::-1], K, 10.0 * op.eps if gap is None else gap)
+    K = cut_at_gap(lam[::-1], K, 10.0 * op.precision if gap is None else gap)
     return lam[-K:], V @ Y[:, -K:]
 
 
@@ -331,7 +357,7 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
         tol = 100 * eps if tol is None else tol
         lam, V = spla.eigsh(T, k=min(K + 1, N - 2), which="LA", tol=tol, v0=sa / np.linalg.norm(sa))
         order = np.argsort(lam)[::-1]                      # descending: the kept ones first
-        k = cut_at_gap(lam[order], K, 10.0 * eps)          # never inside a degenerate set (as ritz_pairs)
+        k = cut_at_gap(lam[order], K, 10.0 * op.precision)          # never inside a degenerate set (as ritz_pairs)
         order = order[:k][::-1]
         lam, Phi = lam[order], V[:, order] * isa[:, None]
         phases["eigsh"] = time.perf_counter() - t1

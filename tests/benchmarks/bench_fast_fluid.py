@@ -10,7 +10,7 @@ Per size (sphere a = 1, K = min(--modes, N/4), basis m = 1.5 K, each size in its
 ru_maxrss is that size's peak), the default set-up's phases:
   near      FastGH set-up: the near-field quadrature (bem.near_field) + sparse matrices;
   basis     smooth_basis (the m lowest Laplace-Beltrami modes: LAPACK up to 4,000 panels, ARPACK beyond);
-  products  G V and H V by block FMM (2 m densities); above --full-max panels one 16-density chunk of
+  products  G V and H V by block FMM (2 m densities); above --full-max panels 16 densities (8 calls) of
             each is timed and scaled to m (printed "est.");
   ritz      the K x K... m x m Rayleigh-Ritz (0 where the products are estimated);
   lam_c     the complement eigenvalue: the ILU preconditioner + 4 L solves (one timed);
@@ -56,7 +56,7 @@ def one_size(n_target, K, eps, oversample, full_max, probes):
     t0 = time.perf_counter()
     V = fast.smooth_basis(mesh, m)
     out["basis_s"] = time.perf_counter() - t0
-    q = V[:, :fast._CHUNK] if N > full_max else V
+    q = V[:, :16] if N > full_max else V
     t0 = time.perf_counter()
     GV, HV = op.G_block(q), op.H_block(q)
     t = time.perf_counter() - t0
@@ -209,11 +209,12 @@ def ritz_study(which, Ks, oversamples, eps, daa=True, dense_products=False, orde
     nrm, xc = mesh.cell_normals(), mesh.cell_centroids()
     Md = bem.rigid_added_mass(d, xc, nrm, d.A, 1.0)[0]
     refs = {}
-    for K in Ks:
-        tr = bem.BEMResult(d.A, None, d.lam[-K:], d.Phi[:, -K:], d.h_rowsum)
+    for K_asked in Ks:
         for osf in oversamples:
-            m = min(N - 2, int(np.ceil(osf * K)))
-            lam, Phi = fast.ritz_pairs(op, V[:, :m], K, GV[:, :m], HV[:, :m])
+            m = min(N - 2, int(np.ceil(osf * K_asked)))
+            lam, Phi = fast.ritz_pairs(op, V[:, :m], K_asked, GV[:, :m], HV[:, :m])
+            K = lam.size                         # kept: ends at a spectral gap (fast.cut_at_gap)
+            tr = bem.BEMResult(d.A, None, d.lam[-K:], d.Phi[:, -K:], d.h_rowsum)
             red = fast.ReducedOperator(d.A, lam, Phi, d.h_rowsum)
             t0 = time.perf_counter()
             lam_c = fast.complement_eigenvalue(apply_L, d.A, Phi)
@@ -224,7 +225,7 @@ def ritz_study(which, Ks, oversamples, eps, daa=True, dense_products=False, orde
             Mt = bem.rigid_added_mass(tr, xc, nrm, d.A, 1.0)[0]
             dg = np.abs(np.diag(Mr) / np.diag(Md) - 1)[:3].max()
             dgt = np.abs(np.diag(Mt) / np.diag(Md) - 1)[:3].max()
-            line = (f"  K {K:4d} m {m:4d}: max|lam - lam_dense|/lam_max {el.max():.1e} (top half {el[K // 2:].max():.1e}), "
+            line = (f"  K {K:4d} (asked {K_asked}) m {m:4d}: max|lam - lam_dense|/lam_max {el.max():.1e} (top half {el[K // 2:].max():.1e}), "
                     f"translation added mass vs dense {dg:.1e} (dense truncated to K: {dgt:.1e}); lam_c "
                     f"{lam_c:.4g} m (exact complement mean {d.lam[:-K].mean():.4g}, {t_c:.1f} s)")
             if daa:
