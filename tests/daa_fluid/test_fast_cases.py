@@ -1,0 +1,114 @@
+"""The fast fluid operator (operator = "fast", fmus/daa_fluid/fast.py) in the shipped paper cases, on
+their shipped 1,984-panel meshes, against the dense operator (issue 17): the structure's results.
+
+And the evacuated steel sphere of tests/test_sphere_exact.py (864-quad cube-sphere, a = 0.5 m,
+daa2, to 1 ms): its radial displacement w at 0 / 90 / 180 deg from the front pole and its centre of
+mass. Measured, K = 150 / 250 / 350 / 450 (modes kept 150 / 249 / 348 / 449): w 4.0e-3 / 1.6e-3 /
+1.7e-3 / 3.8e-4 (0 deg), 5.6e-3 / 1.1e-3 / 6.6e-4 / 3.4e-4 (90), 2.4e-3 / 7.3e-4 / 4.9e-4 / 1.3e-4
+(180); x_cm 6.9e-6 / 2.8e-6 / 2.2e-6 / 2.3e-6.
+
+Both cylinder cases run as shipped (2 ms, dt = 1 us, explicit coupling, daa2) with the fluid's operator
+"dense" and "fast". The figure is the largest difference over particles (or the probe) and over the
+whole history, as a fraction of the dense run's peak.
+
+Convergence in the compression parameter, the modes kept K (m = 1.5 K Ritz basis, lam_c complement;
+docs/bem.md §8), measured when this test was written:
+
+    5.1 longitudinal    K = 400   600     800        5.2 transverse   K = 400   600     800
+    u (all particles)   3.5e-3    5.2e-4  2.0e-4     u                2.0e-3    2.4e-4  1.4e-4
+    head_ux             8.6e-4    1.7e-4  9.0e-5     head_uz          7.8e-4    1.9e-4  5.2e-5
+    mid_radial          4.0e-3    1.1e-3  2.6e-4     upper_uz         2.1e-3    2.1e-4  7.6e-5
+                                                     pole_uz          7.7e-5    3.1e-5  1.9e-5
+    v (all particles)   3.6e-2    7.3e-3  2.8e-3     v                2.6e-2    4.5e-3  3.4e-3
+    p (all panels)      5.0e-2    2.9e-2  2.3e-2     p                3.4e-2    2.6e-2  2.1e-2
+
+The dense eigenbasis truncated to the same K with the exact complement mean gives 3.2e-3 (K = 400),
+1.5e-4 (800) and 5.5e-5 (1,100) on u of 5.1: at K = 800 the Ritz pairs add 5e-5. The displacements
+(and so strains) converge to within 1e-3 of the dense operator's peak at K = 800, the issue's target;
+the velocities and the wall pressures do not: their error sits at the front, in the complement (the
+N - K modes integrated at one mean eigenvalue), and stays at 2.8e-3 and 2.3e-2 of peak at K = 800
+(2.1e-3 and 1.6e-2 for the dense basis at K = 1,100). Those are checked against their own measured
+figures with a 2x margin, so that a worse operator fails.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmus.daa_fluid import fast
+from fmus.daa_fluid.bem import added_mass_operator
+from fmus.geometry.generators import sphere
+
+from orchestrator.case import load_case
+from orchestrator.results import open_results
+from orchestrator.run import run_case
+
+TOL = 1e-3          # the issue's target for the results (displacements) at K = 800
+
+
+def _run(tmp, cache, name, **fluid):
+    case = load_case(name, output_dir=tmp / f"{name}_{'_'.join(map(str, fluid.values())) or 'dense'}")
+    case = case.replace({"output.plots": False, "output.snapshots": [],
+                         **{f"fluid.parameters.{k}": v for k, v in fluid.items()}})
+    summary = run_case(case, cache=cache, progress=False)
+    assert summary["status"] == "completed", summary["message"]
+    with open_results(summary["results"]) as f:
+        out = {"u": f["structure/u"][:], "v": f["structure/v"][:], "p": f["fluid/p"][:]}
+        out.update({k: f["probes"][k][:] for k in f["probes"] if "p_inc" not in k})
+    return out
+
+
+def _err(a, b):
+    return {k: float(np.abs(a[k] - b[k]).max() / np.abs(b[k]).max()) for k in b}
+
+
+@pytest.fixture(scope="module")
+def errors(tmp_path_factory, fmu_cache):
+    tmp = tmp_path_factory.mktemp("fast_cases")
+    out = {}
+    for name, Ks in (("paper_5_1_longitudinal", (400, 800)), ("paper_5_2_transverse", (800,))):
+        dense = _run(tmp, fmu_cache, name)
+        for K in Ks:
+            out[name, K] = _err(_run(tmp, fmu_cache, name, operator="fast", fast_modes=K), dense)
+    print(out)
+    return out
+
+
+@pytest.mark.parametrize("name", ["paper_5_1_longitudinal", "paper_5_2_transverse"])
+def test_displacements_within_target_at_800_modes(errors, name):
+    e = errors[name, 800]
+    probes = [k for k in e if k not in ("u", "v", "p")]
+    assert probes
+    assert e["u"] < TOL, e
+    for k in probes:
+        assert e[k] < TOL, (k, e)
+
+
+@pytest.mark.parametrize("name, v_max, p_max", [("paper_5_1_longitudinal", 2 * 2.8e-3, 2 * 2.3e-2),
+                                                 ("paper_5_2_transverse", 2 * 3.4e-3, 2 * 2.1e-2)])
+def test_velocities_and_pressures_at_their_measured_level(errors, name, v_max, p_max):
+    """Not the 1e-3 target (module docstring): held at 2x the measured figure so that a worse fast
+    operator fails."""
+    e = errors[name, 800]
+    assert e["v"] < v_max and e["p"] < p_max, e
+
+
+def test_the_check_separates_converged_from_not(errors):
+    """At K = 400 the same check fails by 3.5x on the displacements: the target needs K ~ 800 here."""
+    assert errors["paper_5_1_longitudinal", 400]["u"] > 2 * TOL, errors["paper_5_1_longitudinal", 400]
+
+
+def test_sphere_displacements_within_target():
+    """The 864-quad sphere at K = 450 (about half its modes; module docstring) against dense."""
+    sys.path.insert(0, str(Path(__file__).parents[1]))
+    from test_sphere_exact import A, coupled_shell_run
+    mesh = sphere(A, 864, kind="quad")
+    _, W, X, _ = coupled_shell_run(mesh, added_mass_operator(mesh), "daa2", 2e-6, 1.0e-3)
+    op = fast.reduced_operator(mesh, modes=450)
+    _, Wf, Xf, _ = coupled_shell_run(mesh, op, "daa2", 2e-6, 1.0e-3)
+    ew = np.abs(Wf - W).max(axis=1) / np.abs(W).max(axis=1)
+    assert np.all(ew < TOL), ew
+    assert np.abs(Xf - X).max() / np.abs(X).max() < TOL
