@@ -66,7 +66,10 @@ class DAAFluidSlave(_base.UnitSlave):
               "fast_modes largest modes by Rayleigh-Ritz, fast.py; the rest at one mean eigenvalue under "
               "daa1/daa2, at the plane-wave limit under the other orders, docs/bem.md 8)",
               kind="String", choices=("dense", "fast")),
-        Param("fast_modes", 400, "", "modes kept by operator = fast (at most; fewer where the count would split a degenerate set)", kind="Integer"),
+        Param("fast_modes", 400, "", "modes kept by operator = fast (at most; fewer where the count would "
+              "split a degenerate set); displacements within 1e-3 of dense need the wavelengths "
+              "sqrt(pi S / K) (S the wetted area) down to ~0.2 of the pulse length, docs/bem.md 8",
+              kind="Integer"),
     )
 
     def _wave(self, rho, c):
