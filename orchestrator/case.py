@@ -478,6 +478,10 @@ def parse_case(data: dict, path: Path, text: str = "", *, output_dir=None) -> Ca
     scheme = c.get("scheme", str, "explicit",
                    check=lambda v: None if v in ("explicit", "implicit") else
                    f"expected 'explicit' or 'implicit', got {v!r}")
+    if scheme == "implicit" and sequence != "fluid_first":
+        raise c.err("sequence", f"{sequence!r} needs scheme = 'explicit': implicit coupling iterates "
+                    "the fluid first, and a converged step is the same fixed point in either order "
+                    "(docs/coupling.md §4)")
     implicit = c.get("implicit", dict, {})
     from .coupling.implicit import ImplicitOptions
     try:

@@ -221,6 +221,22 @@ def test_old_order_key_is_read_with_a_warning(tmp_path):
         load_case(write(tmp_path, data))
 
 
+def test_implicit_coupling_refuses_structure_first(tmp_path):
+    """Implicit coupling always iterates the fluid first: a case asking it for structure_first is
+    refused (exit 2 from the CLI), naming the file and key, where it used to be ignored silently."""
+    from orchestrator.case import CaseError, load_case
+
+    data = _copy(BASE)
+    data["coupling"]["scheme"] = "implicit"
+    data["coupling"]["sequence"] = "fluid_first"
+    assert load_case(write(tmp_path, data)).coupling.sequence == "fluid_first"
+    data["coupling"]["sequence"] = "structure_first"
+    path = write(tmp_path, data)
+    with pytest.raises(CaseError, match=re.escape(f"{path}: [coupling] sequence: 'structure_first' "
+                                                  "needs scheme = 'explicit'")):
+        load_case(path)
+
+
 def test_case_is_frozen_and_replace_validates(tmp_path):
     """A Case cannot be changed after validation; Case.replace gives a changed copy, validated as
     a case file (a bad value is a CaseError naming the file and key), the original untouched."""
