@@ -202,6 +202,11 @@ FLUID = Role(
         _f("added_mass_rr", "tensor", "calculatedParameter", "fixed", "kg.m2", False,
            "rigid-body added moment of inertia, moment j per angular acceleration k about the "
            "area centroid"),
+        # diagnostics (contract 1.5, optional): how many modes of the added-mass operator the unit
+        # integrates one by one (all for a dense operator, the K kept by a reduced one)
+        _f("operator_modes", "scalar", "calculatedParameter", "fixed", "1", False,
+           "modes of the added-mass operator integrated one by one: every panel's for a dense "
+           "operator, the K kept by a reduced one; NaN = no operator"),
     ),
     one_of=(("u", "un"), ("v", "vn")),
 )

@@ -41,14 +41,20 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
     ``structure``: rotary_inertia_factor, dt_stable (s), substeps_per_step = ceil(dt / dt_stable),
     rotary_frequency_shift; ``fluid``: added_mass (6 x 6, translations then rotations about
     ``added_mass_origin``, the wet surface's area centroid; kg, kg m, kg m2) and its translational
-    diagonal; None for what a unit does not expose. ``warnings``: printed to ``stream`` as well."""
+    diagonal, operator_modes (contract 1.5); None for what a unit does not expose. ``warnings``: printed to ``stream`` as well."""
     s, f = master.structure, master.fluid
     st = {"rotary_inertia_factor": _scalar(s, "rotary_inertia_factor"),
           "dt_stable": _scalar(s, "dt_stable"), "rotary_frequency_shift":
           _scalar(s, "rotary_frequency_shift"), "substeps_per_step": None}
     if st["dt_stable"] and st["dt_stable"] > 0:
         st["substeps_per_step"] = max(1, int(np.ceil(dt / st["dt_stable"] - 1e-12)))
-    fl = {"added_mass": None, "added_mass_origin": None, "added_mass_translational": None}
+    fl = {"added_mass": None, "added_mass_origin": None, "added_mass_translational": None,
+          "operator_modes": None}
+    modes = _scalar(f, "operator_modes")
+    n_fluid = None
+    if modes is not None and np.isfinite(modes):
+        fl["operator_modes"] = int(modes)
+        n_fluid = len(master.Af)
     if all(f.has(k) for k in ("added_mass_tt", "added_mass_tr", "added_mass_rr")):
         tt, tr, rr = (np.array(f.get(k)) for k in ("added_mass_tt", "added_mass_tr", "added_mass_rr"))
         M = np.block([[tt, tr], [tr.T, rr]])
@@ -70,6 +76,11 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
             f"{100 * shift:.1f} % (> {100 * ROTARY_SHIFT_WARN:.0f} %; shorter waves more, "
             "docs/shell.md §9); sph_shell: set the structure parameter rotary_scaling = 1 for the "
             "physical rotary inertia (a smaller stable step)")
+    if n_fluid is not None and fl["operator_modes"] < n_fluid:
+        warnings.append(
+            f"the fluid's reduced operator integrates {fl['operator_modes']} of its {n_fluid} modes one "
+            "by one, the rest lumped: its results converge to the dense operator's with the modes kept "
+            "(daa_fluid: fast_modes; docs/bem.md §8)")
     for w in warnings:
         print(f"warning: {w}", file=stream)
     return {"structure": st, "fluid": fl, "warnings": warnings}

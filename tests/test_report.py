@@ -148,6 +148,22 @@ def test_diagnostics_of_units_without_the_optional_variables():
         "  structure: stable step 5e-07 s, 2 sub-steps per communication step")
 
 
+def test_operator_modes_reported_and_a_reduced_operator_noted():
+    """operator_modes (contract 1.5) goes into the summary; fewer modes than fluid elements (a
+    reduced operator) is noted in the warnings, naming fast_modes; all of them is not."""
+    def diag(modes):
+        f = _FakeUnit({"operator_modes": modes})
+        master = SimpleNamespace(structure=_FakeUnit({}), fluid=f, Af=np.ones(10), xf=np.zeros((10, 3)))
+        return report.unit_diagnostics(master, 1e-6, stream=io.StringIO())
+
+    d = diag(10.0)
+    assert d["fluid"]["operator_modes"] == 10 and d["warnings"] == []
+    d = diag(4.0)
+    assert d["fluid"]["operator_modes"] == 4
+    assert len(d["warnings"]) == 1 and "4 of its 10 modes" in d["warnings"][0] and "fast_modes" in d["warnings"][0]
+    assert diag(float("nan"))["fluid"]["operator_modes"] is None
+
+
 def test_rotary_shift_warning_threshold():
     def diag(shift):
         s = _FakeUnit({"rotary_inertia_factor": 2.0, "dt_stable": 3e-7,

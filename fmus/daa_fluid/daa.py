@@ -203,6 +203,15 @@ class DAAFluid:
         return rigid_added_mass(self._bem, self.centroids, self.normals, self.areas, self.rho)
 
     @property
+    def operator_modes(self):
+        """Modes of the added-mass operator integrated one by one: N for the dense operator, the K
+        kept by a reduced one (fast.py; the rest lumped at lam_c or the plane-wave limit)."""
+        self.assemble()
+        if self._bem is None:
+            self._bem = added_mass_operator(self.mesh)
+        return int(self._bem.lam.size)
+
+    @property
     def eigenvalues(self):
         """Eigenvalues of the A-weighted symmetric L_s [m], ascending (a copy)."""
         self.assemble()

@@ -32,7 +32,7 @@ _vec = _params.vector_params
 class DAAFluidSlave(_base.UnitSlave):
     role = "fluid"
     optional_fields = ("u", "v", "un", "vn", "p_inc", "p_sca", "cavitating", "W_fluid", "rho", "c",
-                       "added_mass_tt", "added_mass_tr", "added_mass_rr")
+                       "added_mass_tt", "added_mass_tr", "added_mass_rr", "operator_modes")
     outputs = {"p": "p", "p_inc": "p_inc", "p_sca": "p_sca", "cavitating": "cavitating",
                "W_fluid": "work"}
     parameters = (
@@ -133,4 +133,5 @@ class DAAFluidSlave(_base.UnitSlave):
         self.fields["added_mass_tt"][...] = M[:3, :3]
         self.fields["added_mass_tr"][...] = M[:3, 3:]
         self.fields["added_mass_rr"][...] = M[3:, 3:]
+        self.fields["operator_modes"][...] = np.nan if fluid.order == "pwa" else fluid.operator_modes
         return fluid

@@ -58,7 +58,7 @@ def _run(tmp, cache, name, **fluid):
     with open_results(summary["results"]) as f:
         out = {"u": f["structure/u"][:], "v": f["structure/v"][:], "p": f["fluid/p"][:]}
         out.update({k: f["probes"][k][:] for k in f["probes"] if "p_inc" not in k})
-    return out
+    return out, summary["diagnostics"]
 
 
 def _err(a, b):
@@ -68,12 +68,14 @@ def _err(a, b):
 @pytest.fixture(scope="module")
 def errors(tmp_path_factory, fmu_cache):
     tmp = tmp_path_factory.mktemp("fast_cases")
-    out = {}
+    out, diag = {}, {}
     for name, Ks in (("paper_5_1_longitudinal", (400, 800)), ("paper_5_2_transverse", (800,))):
-        dense = _run(tmp, fmu_cache, name)
+        dense, diag[name, "dense"] = _run(tmp, fmu_cache, name)
         for K in Ks:
-            out[name, K] = _err(_run(tmp, fmu_cache, name, operator="fast", fast_modes=K), dense)
+            fast_run, diag[name, K] = _run(tmp, fmu_cache, name, operator="fast", fast_modes=K)
+            out[name, K] = _err(fast_run, dense)
     print(out)
+    out["diagnostics"] = diag
     return out
 
 
@@ -112,3 +114,15 @@ def test_sphere_displacements_within_target():
     ew = np.abs(Wf - W).max(axis=1) / np.abs(W).max(axis=1)
     assert np.all(ew < TOL), ew
     assert np.abs(Xf - X).max() / np.abs(X).max() < TOL
+
+
+def test_summary_reports_the_modes_kept(errors):
+    """summary.json says how many modes the fluid integrates one by one (contract 1.5
+    operator_modes): all 1,984 for dense, the 800 asked and kept (the gap rule keeps them all here)
+    for fast, with a warning naming fast_modes; 399 of 400 asked (a degenerate pair at the cut)."""
+    d = errors["diagnostics"]
+    name = "paper_5_1_longitudinal"
+    assert d[name, "dense"]["fluid"]["operator_modes"] == 1984 and not d[name, "dense"]["warnings"]
+    assert d[name, 800]["fluid"]["operator_modes"] == 800
+    assert d[name, 400]["fluid"]["operator_modes"] == 399
+    assert any("fast_modes" in w and "800 of its 1984" in w for w in d[name, 800]["warnings"])
