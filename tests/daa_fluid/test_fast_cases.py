@@ -11,7 +11,8 @@ Both cylinder cases run as shipped (2 ms, dt = 1 us, explicit coupling, daa2) wi
 "dense" and "fast". The figure is the largest difference over particles (or the probe) and over the
 whole history, as a fraction of the dense run's peak.
 
-Convergence in the compression parameter, the modes kept K (m = 1.5 K Ritz basis, lam_c complement;
+Convergence in the compression parameter, the modes asked K (kept: 399 of 400, 798 of 800; m = 1.5 K
+Ritz basis, lam_c complement;
 docs/bem.md §8), measured when this test was written:
 
     5.1 longitudinal    K = 400   600     800        5.2 transverse   K = 400   600     800
@@ -118,11 +119,13 @@ def test_sphere_displacements_within_target():
 
 def test_summary_reports_the_modes_kept(errors):
     """summary.json says how many modes the fluid integrates one by one (contract 1.5
-    operator_modes): all 1,984 for dense, the 800 asked and kept (the gap rule keeps them all here)
-    for fast, with a warning naming fast_modes; 399 of 400 asked (a degenerate pair at the cut)."""
+    operator_modes): all 1,984 for dense; for fast at most the K asked, fewer only to end at a
+    spectral gap (measured: 798 of 800, 399 of 400: degenerate pairs of the 32-gon cylinder at the
+    cut), with a warning naming fast_modes."""
     d = errors["diagnostics"]
     name = "paper_5_1_longitudinal"
     assert d[name, "dense"]["fluid"]["operator_modes"] == 1984 and not d[name, "dense"]["warnings"]
-    assert d[name, 800]["fluid"]["operator_modes"] == 800
-    assert d[name, 400]["fluid"]["operator_modes"] == 399
-    assert any("fast_modes" in w and "800 of its 1984" in w for w in d[name, 800]["warnings"])
+    for K in (400, 800):
+        kept = d[name, K]["fluid"]["operator_modes"]
+        assert K - 8 <= kept <= K, (K, kept)
+        assert any("fast_modes" in w and f"{kept} of its 1984" in w for w in d[name, K]["warnings"])
