@@ -63,10 +63,17 @@ def _fmm():
 
 #: (precision, FMMLIB3D's iprec): a requested relative precision eps gets the first row whose precision
 #: is <= eps, and that row's precision is the one the operator then has (FastGH.precision). Measured (max error over targets relative to the largest value): on the shipped
-#: 1,984-panel cylinder, G and H products 1e-3 to 3e-3 at iprec -1, 3e-6 to 2e-5 at 0, 1e-7 to 8e-7 at 1;
+#: 1,984-panel cylinder, G and H products 1e-3 to 3e-3 at iprec -1, 3e-6 to 2.5e-5 at 0, 1e-7 to 8e-7 at 1;
 #: on 50,000 points on a cylinder surface 4e-4, 1e-5, 3e-7 and 1e-10 at -1, 0, 1, 2. FMMLIB3D's own
 #: nominal tolerances (5e-2 ... 5e-7) are far looser; docs/bem.md §8.
 _IPREC = ((3e-3, -1), (3e-5, 0), (1e-6, 1), (1e-9, 2), (1e-12, 3), (0.0, 4))
+#: where the FMM's one (unevaluated) target sits: below the panels' bounding box by these fractions of
+#: its largest side. FMMLIB3D's octree spans sources and targets; without it, the box boundaries of a
+#: body centred on its planes of symmetry fall on those planes, where mesh points lie, and a last-bit
+#: difference moved points across them: the hull's G q changed by 8e-5 under a 1e-14 m perturbation of
+#: its vertices, 1e-13 with the offset (generic fractions: no dyadic box boundary meets a mesh plane;
+#: this small, the tree and the cost are those without it, a 12 % offset made 2k panels 2.5x slower).
+_ROOT_OFFSET = 1e-3 * np.array([1.234567, 0.876543, 0.561237])
 
 
 def fmm_iprec(eps):
@@ -95,7 +102,9 @@ class FastGH:
         self._src = np.asfortranarray(x.T)                           # (3, N) for pyfmmlib
         self._avF = np.asfortranarray(self.av.T)                     # its dipole directions
         self._zeros = np.zeros(N, complex)
-        self._tg, self._z1 = np.zeros((3, 1), order="F"), np.zeros(1, complex)
+        lo = x.min(axis=0)
+        self._tg = np.asfortranarray((lo - _ROOT_OFFSET * (x.max(axis=0) - lo).max())[:, None])
+        self._z1 = np.zeros(1, complex)
         self._z3 = np.zeros((3, 1), complex, order="F")
         ii, jj, g, h = bem.near_field(geom, eta_far=eta_far, eta_near=eta_near, near_level=near_level)
         d = x[ii] - x[jj]
@@ -123,7 +132,7 @@ class FastGH:
             iprec=self.iprec, source=self._src, ifcharge=int(charges is not None),
             charge=z if charges is None else np.asarray(charges, complex),
             ifdipole=int(dipstr is not None), dipstr=z if dipstr is None else np.asarray(dipstr, complex),
-            dipvec=self._avF, ifpot=1, iffld=int(field), ntarget=0, target=self._tg, ifpottarg=0,
+            dipvec=self._avF, ifpot=1, iffld=int(field), ntarget=1, target=self._tg, ifpottarg=0,
             pottarg=self._z1, iffldtarg=0, fldtarg=self._z3)
         if ier != 0 or pot.shape != (self.N,):
             raise RuntimeError(f"fast fluid operator: the FMM (pyfmmlib lfmm3dparttarg) failed, ier = {ier}")

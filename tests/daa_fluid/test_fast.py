@@ -220,3 +220,24 @@ def test_cache_reuses_same_mesh_and_parameters(tmp_path):
     assert "cached" in b.info and np.array_equal(a.Phi, b.Phi) and np.array_equal(a.lam, b.lam)
     c = fast.cached_reduced_operator(m, tmp_path, modes=9, eps=1e-4)    # n <= 2: ends at a gap
     assert c.lam.size == 9 and len(list(tmp_path.glob("fast-*.npz"))) == 2
+
+
+def test_fmm_continuous_in_round_off(monkeypatch):
+    """The FMM's octree must not put box boundaries on a body's planes of symmetry, where mesh points
+    lie: a last-bit difference then moves points across boundaries and G q, H q by ~the FMM precision
+    (fast._ROOT_OFFSET). A 5,478-panel hull under a 2e-16 x size perturbation of its vertices: with the
+    offset the products change by round-off (measured 3e-14); without it by 5.6e-5."""
+    from fmus.geometry.generators import hull
+    m = hull(length=60.0, radius=3.5, element_size=0.5, bow_length=7.0, stern_length=10.5)
+    rng = np.random.default_rng(0)
+    q = rng.standard_normal(m.n_cells)
+    m2 = type(m)(m.points + 2e-16 * 60.0 * rng.standard_normal(m.points.shape), m.cells, name=m.name)
+
+    def change():
+        a, b = fast.FastGH(m, eps=1e-3), fast.FastGH(m2, eps=1e-3)
+        return max(np.abs(b.G(q) - a.G(q)).max() / np.abs(a.G(q)).max(),
+                   np.abs(b.H(q) - a.H(q)).max() / np.abs(a.H(q)).max())
+
+    assert change() < 1e-12
+    monkeypatch.setattr(fast, "_ROOT_OFFSET", np.zeros(3))
+    assert change() > 1e-7          # the check can fail: the same meshes without the offset
