@@ -51,10 +51,8 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
     fl = {"added_mass": None, "added_mass_origin": None, "added_mass_translational": None,
           "operator_modes": None}
     modes = _scalar(f, "operator_modes")
-    n_fluid = None
     if modes is not None and np.isfinite(modes):
         fl["operator_modes"] = int(modes)
-        n_fluid = len(master.Af)
     if all(f.has(k) for k in ("added_mass_tt", "added_mass_tr", "added_mass_rr")):
         tt, tr, rr = (np.array(f.get(k)) for k in ("added_mass_tt", "added_mass_tr", "added_mass_rr"))
         M = np.block([[tt, tr], [tr.T, rr]])
@@ -76,9 +74,9 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
             f"{100 * shift:.1f} % (> {100 * ROTARY_SHIFT_WARN:.0f} %; shorter waves more, "
             "docs/shell.md §9); sph_shell: set the structure parameter rotary_scaling = 1 for the "
             "physical rotary inertia (a smaller stable step)")
-    if n_fluid is not None and fl["operator_modes"] < n_fluid:
+    if fl["operator_modes"] is not None and fl["operator_modes"] < len(master.Af):
         warnings.append(
-            f"the fluid's reduced operator integrates {fl['operator_modes']} of its {n_fluid} modes one "
+            f"the fluid's reduced operator integrates {fl['operator_modes']} of its {len(master.Af)} modes one "
             "by one, the rest lumped: its results converge to the dense operator's with the modes kept "
             "(daa_fluid: fast_modes; docs/bem.md §8)")
     for w in warnings:

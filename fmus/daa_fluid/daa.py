@@ -185,39 +185,35 @@ class DAAFluid:
         self._assembled = True
         return self
 
-    @property
-    def added_mass_matrix(self):
-        """M_f = rho S (N, N) kg, symmetric positive definite (a copy)."""
+    def _operator(self):
+        """The assembled boundary-element operator (bem.BEMResult or fast.ReducedOperator), assembled
+        here for an order that needs none to step (pwa)."""
         self.assemble()
         if self._bem is None:
             self._bem = added_mass_operator(self.mesh)
-        return self.rho * self._bem.S
+        return self._bem
+
+    @property
+    def added_mass_matrix(self):
+        """M_f = rho S (N, N) kg, symmetric positive definite (a copy)."""
+        return self.rho * self._operator().S
 
     def rigid_added_mass(self):
         """``bem.rigid_added_mass`` of this fluid's operator: the 6 x 6 rigid-body added mass
         (kg, kg m, kg m2; rotations about the wet surface's area centroid) and that origin (3,)."""
         from .bem import rigid_added_mass
-        self.assemble()
-        if self._bem is None:
-            self._bem = added_mass_operator(self.mesh)
-        return rigid_added_mass(self._bem, self.centroids, self.normals, self.areas, self.rho)
+        return rigid_added_mass(self._operator(), self.centroids, self.normals, self.areas, self.rho)
 
     @property
     def operator_modes(self):
         """Modes of the added-mass operator integrated one by one: N for the dense operator, the K
         kept by a reduced one (fast.py; the rest lumped at lam_c or the plane-wave limit)."""
-        self.assemble()
-        if self._bem is None:
-            self._bem = added_mass_operator(self.mesh)
-        return int(self._bem.lam.size)
+        return int(self._operator().lam.size)
 
     @property
     def eigenvalues(self):
         """Eigenvalues of the A-weighted symmetric L_s [m], ascending (a copy)."""
-        self.assemble()
-        if self._bem is None:
-            self._bem = added_mass_operator(self.mesh)
-        return self._bem.lam.copy()
+        return self._operator().lam.copy()
 
     # ------------------------------------------------------------------ stepping
     def initialize(self, t0=0.0):

@@ -266,11 +266,9 @@ def smooth_basis(mesh, m):
     eigenvectors of L_s as well; on other bodies their span contains L_s's smooth leading modes
     (docs/bem.md §8). scipy's ARPACK in shift-invert mode about a small negative shift (W is singular:
     the constants)."""
-    from ..geometry.checks import edge_table
-    edges, inverse, _, owner, count = edge_table(mesh)
-    if not np.all(count == 2):
-        raise ValueError(f"mesh {mesh.name!r}: the fast operator's smooth basis needs a closed manifold "
-                         f"surface (every edge shared by two panels)")
+    from ..geometry.checks import check_closed, edge_table
+    check_closed(mesh)                  # MeshError naming the mesh: every edge between two panels
+    edges, inverse, _, owner, _ = edge_table(mesh)
     pair = owner[np.argsort(inverse, kind="stable")].reshape(-1, 2)      # the two panels of each edge
     x, A = mesh.cell_centroids(), mesh.cell_areas()
     le = np.linalg.norm(mesh.points[edges[:, 1]] - mesh.points[edges[:, 0]], axis=1)
