@@ -241,3 +241,23 @@ def test_fmm_continuous_in_round_off(monkeypatch):
     assert change() < 1e-12
     monkeypatch.setattr(fast, "_ROOT_OFFSET", np.zeros(3))
     assert change() > 1e-7          # the check can fail: the same meshes without the offset
+
+
+def test_default_fmm_precision_holds_on_the_shipped_cylinder():
+    """The precision fast.fmm_iprec claims for the default eps = 1e-3 (iprec 0, 3e-5: the gap rule of
+    the Ritz pairs is 10 x it) holds for G q, H q, G^T q, H^T q and the block products on the shipped
+    1,984-panel cylinder, max error over panels relative to the largest entry (measured 3e-6 to 2.5e-5)."""
+    from fmus.geometry.generators import capped_cylinder
+    m = capped_cylinder(length=1.2, radius=0.1, element_size=0.024, n_circ=32)
+    G, H = bem.assemble_GH(m)
+    op = fast.FastGH(m, eps=1e-3)
+    assert (op.precision, op.iprec) == (3e-5, 0)
+    q = np.random.default_rng(0).standard_normal(m.n_cells)
+    V = fast.smooth_basis(m, 40)
+
+    def rel(a, b):
+        return np.abs(a - b).max() / np.abs(b).max()
+
+    errs = [rel(op.G(q), G @ q), rel(op.H(q), H @ q), rel(op.GT(q), G.T @ q), rel(op.HT(q), H.T @ q),
+            rel(op.G_block(V), G @ V), rel(op.H_block(V), H @ V)]
+    assert max(errs) <= op.precision, errs
