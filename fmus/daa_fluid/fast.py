@@ -34,7 +34,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import pickle
+import subprocess
+import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +81,119 @@ _IPREC = ((3e-3, -1), (3e-5, 0), (1e-6, 1), (1e-9, 2), (1e-12, 3), (0.0, 4))
 _ROOT_OFFSET = 1e-3 * np.array([1.234567, 0.876543, 0.561237])
 
 
+#: block products (G_block, H_block) go to worker processes from this many panels on (below it a
+#: worker's start-up, ~1 s, outweighs the FMM calls it saves)
+_PARALLEL_MIN = 4000
+_CHUNK = 16                   # complex columns per worker task at most (16 N complex numbers each way)
+
+
+def _fmm_call(src, dipvec, target, iprec, charges=None, dipstr=None, field=False):
+    """FMMLIB3D's lfmm3dparttarg on the N sources ``src`` (3, N) with dipole directions ``dipvec``
+    (3, N) and one unevaluated ``target`` (3, 1): (potential (N,), -grad (3, N)) complex."""
+    n = src.shape[1]
+    z = np.zeros(n, complex)
+    ier, pot, fld, _, _ = _fmm().lfmm3dparttarg(
+        iprec=iprec, source=src, ifcharge=int(charges is not None),
+        charge=z if charges is None else np.asarray(charges, complex),
+        ifdipole=int(dipstr is not None), dipstr=z if dipstr is None else np.asarray(dipstr, complex),
+        dipvec=dipvec, ifpot=1, iffld=int(field), ntarget=1, target=target, ifpottarg=0,
+        pottarg=np.zeros(1, complex), iffldtarg=0, fldtarg=np.zeros((3, 1), complex, order="F"))
+    if ier != 0 or pot.shape != (n,):
+        raise RuntimeError(f"fast fluid operator: the FMM (pyfmmlib lfmm3dparttarg) failed, ier = {ier}")
+    return pot, fld
+
+
+def _potentials(setup, kind, Z):
+    """The FMM potentials (N, j) complex of the columns of Z (N, j) complex as charges (kind
+    "charge") or dipole strengths ("dipole"), one call each; setup = (src, dipvec, target, iprec)."""
+    out = np.empty(Z.shape, complex)
+    for k in range(Z.shape[1]):
+        out[:, k] = _fmm_call(*setup, charges=Z[:, k] if kind == "charge" else None,
+                              dipstr=Z[:, k] if kind == "dipole" else None)[0]
+    return out
+
+
+class _Workers:
+    """FMM calls in ``count`` worker processes: Python interpreters (``sys.executable``) running
+    ``_serve`` of this module, fed pickled tasks through their standard input. FMMLIB3D's calls are
+    serial and hold the GIL, hence processes; plain subprocesses rather than multiprocessing's
+    spawn, which re-runs a user's script that lacks an ``if __name__ == "__main__"`` guard."""
+
+    def __init__(self, count, setup):
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        cmd = [sys.executable, "-c", f"import {__name__} as m; m._serve()"]
+        self._procs = [subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+                       for _ in range(int(count))]
+        for p in self._procs:
+            self._send(p, setup)
+
+    @staticmethod
+    def _send(p, obj):
+        pickle.dump(obj, p.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+        p.stdin.flush()
+
+    @staticmethod
+    def _receive(p):
+        try:
+            ok, value = pickle.load(p.stdout)
+        except EOFError:
+            raise RuntimeError(f"an FMM worker process ended (exit code {p.wait()})") from None
+        if not ok:
+            raise RuntimeError(f"an FMM worker process failed: {value}")
+        return value
+
+    def map(self, tasks):
+        """The workers' results of ``tasks`` (a list), in order; each worker has one task at a time.
+        RuntimeError with a worker's reason when one fails."""
+        out, busy, queue = [None] * len(tasks), {}, list(enumerate(tasks))
+        while queue or busy:
+            for p in self._procs:
+                if p in busy:
+                    out[busy.pop(p)] = self._receive(p)
+                if queue:
+                    i, task = queue.pop(0)
+                    self._send(p, task)
+                    busy[p] = i
+        return out
+
+    def close(self):
+        for p in self._procs:
+            try:
+                p.stdin.close()
+                p.wait(timeout=10)
+            except Exception:
+                p.kill()
+        self._procs = []
+
+
+def _serve():
+    """A worker's loop (``_Workers``): the set-up (src, dipvec, target, iprec), then (kind, Z) tasks
+    answered by (True, ``_potentials``) or (False, reason) on the original standard output (the FMM's
+    own printing goes to standard error); ends at the end of its input."""
+    reply = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
+    setup = pickle.load(sys.stdin.buffer)
+    while True:
+        try:
+            kind, Z = pickle.load(sys.stdin.buffer)
+        except EOFError:
+            return
+        try:
+            msg = (True, _potentials(setup, kind, Z))
+        except Exception as exc:
+            msg = (False, f"{type(exc).__name__}: {exc}")
+        pickle.dump(msg, reply, protocol=pickle.HIGHEST_PROTOCOL)
+        reply.flush()
+
+
+def available_cores():
+    """Cores this process may run on (its CPU affinity), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:                          # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def fmm_iprec(eps):
     """(precision, iprec): FMMLIB3D's ``iprec`` for the requested relative precision ``eps`` and the
     precision it was measured to reach (<= eps, ``_IPREC``)."""
@@ -85,13 +203,20 @@ def fmm_iprec(eps):
 class FastGH:
     """Mat-vecs with G [m], H [-], G^T, H^T of bem.assemble_GH for one mesh, without forming them.
 
-    eps: FMM relative precision (``fmm_iprec``); eta_far, eta_near, near_level: bem.near_field's.
+    eps: FMM relative precision (``fmm_iprec``); eta_far, eta_near, near_level: bem.near_field's;
+    workers: processes for the block products (default ``available_cores()``; ``_Workers``: each
+    column's FMM call the same as in this process, so the result does not depend on the count), from
+    ``_PARALLEL_MIN`` panels on, started at the first block product, stopped by ``close``.
     Memory: O(N) for the FMM plus the near-field pairs (~ (eta_far d / h)^2 pi per panel, 4 arrays)."""
 
-    def __init__(self, mesh, *, eps=1e-6, eta_far=4.0, eta_near=1.0, near_level=2):
+    def __init__(self, mesh, *, eps=1e-6, eta_far=4.0, eta_near=1.0, near_level=2, workers=None):
         if not (0 < eps < 1):
             raise ValueError(f"eps: expected 0 < eps < 1, got {eps!r}")
         self.eps = float(eps)
+        self.workers = available_cores() if workers is None else int(workers)
+        if self.workers < 1:
+            raise ValueError(f"workers: expected a positive count of processes, got {workers!r}")
+        self._pool = None
         geom = bem.panel_geometry(mesh)
         self.geom = geom
         x = geom["x"]
@@ -101,11 +226,8 @@ class FastGH:
         self.precision, self.iprec = fmm_iprec(self.eps)             # reached (<= eps) and FMMLIB3D's flag
         self._src = np.asfortranarray(x.T)                           # (3, N) for pyfmmlib
         self._avF = np.asfortranarray(self.av.T)                     # its dipole directions
-        self._zeros = np.zeros(N, complex)
         lo = x.min(axis=0)
         self._tg = np.asfortranarray((lo - _ROOT_OFFSET * (x.max(axis=0) - lo).max())[:, None])
-        self._z1 = np.zeros(1, complex)
-        self._z3 = np.zeros((3, 1), complex, order="F")
         ii, jj, g, h = bem.near_field(geom, eta_far=eta_far, eta_near=eta_near, near_level=near_level)
         d = x[ii] - x[jj]
         r = np.linalg.norm(d, axis=1)
@@ -127,16 +249,12 @@ class FastGH:
         the cell area vectors), complex c, s (N,): two real densities at once as real and imaginary
         parts. Returns the potential (N,) complex, and with ``field`` also -grad (3, N) complex."""
         self.n_fmm += 1
-        z = self._zeros
-        ier, pot, fld, _, _ = _fmm().lfmm3dparttarg(
-            iprec=self.iprec, source=self._src, ifcharge=int(charges is not None),
-            charge=z if charges is None else np.asarray(charges, complex),
-            ifdipole=int(dipstr is not None), dipstr=z if dipstr is None else np.asarray(dipstr, complex),
-            dipvec=self._avF, ifpot=1, iffld=int(field), ntarget=1, target=self._tg, ifpottarg=0,
-            pottarg=self._z1, iffldtarg=0, fldtarg=self._z3)
-        if ier != 0 or pot.shape != (self.N,):
-            raise RuntimeError(f"fast fluid operator: the FMM (pyfmmlib lfmm3dparttarg) failed, ier = {ier}")
+        pot, fld = _fmm_call(*self._setup, charges, dipstr, field)
         return (pot, fld) if field else pot
+
+    @property
+    def _setup(self):
+        return self._src, self._avF, self._tg, self.iprec
 
     def G(self, q):
         """G q, q (N,) -> (N,) [m * q]."""
@@ -180,24 +298,67 @@ class FastGH:
 
     def G_block(self, Q):
         """G Q for the columns of Q (N, m), two columns per FMM call (real and imaginary part)."""
-        return self._block(Q, lambda z: self._lfmm(charges=self.A * z), self.CG)
+        Q = np.asarray(Q, float)
+        return self._block(self.A[:, None] * Q, "charge", 1.0, self.CG @ Q)
 
     def H_block(self, Q):
         """H Q for the columns of Q (N, m), as ``G_block``."""
-        return self._block(Q, lambda z: -self._lfmm(dipstr=z), self.CH)
-
-    def _block(self, Q, far, C):
         Q = np.asarray(Q, float)
-        out = np.asarray(C @ Q)
-        for k0 in range(0, Q.shape[1], 2):
-            if k0 + 1 < Q.shape[1]:
-                f = far(Q[:, k0] + 1j * Q[:, k0 + 1])
-                out[:, k0] += f.real
-                out[:, k0 + 1] += f.imag
-            else:
-                out[:, k0] += far(Q[:, k0].astype(complex)).real
-        self.n_densities += Q.shape[1]
+        return self._block(Q, "dipole", -1.0, self.CH @ Q)
+
+    def _block(self, D, kind, sign, near):
+        """near + sign * (FMM sums of the columns of D as ``kind`` densities), paired into complex
+        columns (the last one alone when m is odd)."""
+        m = D.shape[1]
+        Z = D[:, 0::2].astype(complex)
+        Z[:, :m // 2] += 1j * D[:, 1::2]
+        far = self._far(kind, Z)
+        out = np.array(near, float)
+        out[:, 0::2] += sign * far.real
+        out[:, 1::2] += sign * far.imag[:, :m // 2]
+        self.n_densities += m
         return out
+
+    def _far(self, kind, Z):
+        """``_potentials`` of the complex columns of Z (N, j): in the worker processes (tasks of
+        ``_CHUNK`` columns) when there are any, else here; the same FMM calls either way."""
+        j = Z.shape[1]
+        self.n_fmm += j
+        pool = self._workers(j)
+        if pool is not None:
+            size = min(_CHUNK, -(-j // (2 * self.workers)))      # >= 2 tasks a worker: balance
+            try:
+                return np.concatenate(pool.map([(kind, Z[:, k:k + size]) for k in range(0, j, size)]), axis=1)
+            except Exception as exc:            # e.g. a worker killed for memory: this process then
+                self.close()                    # does them, with the same result
+                self.workers = 1
+                warnings.warn(f"fast fluid operator: the FMM worker processes failed ({type(exc).__name__}: "
+                              f"{exc}); continuing in this process (same result, slower)", RuntimeWarning,
+                              stacklevel=3)
+        return _potentials(self._setup, kind, Z)
+
+    def _workers(self, calls):
+        """The worker processes for ``calls`` FMM calls, started on first use; None to work here: one
+        worker, fewer than ``_PARALLEL_MIN`` panels or calls than 2 per worker, or an interpreter that
+        is not a Python executable (Python embedded in a non-Python master)."""
+        if (self.workers < 2 or self.N < _PARALLEL_MIN or calls < 2 * self.workers
+                or "python" not in Path(sys.executable or "").name.lower()):
+            return None
+        if self._pool is None:
+            self._pool = _Workers(self.workers, self._setup)
+        return self._pool
+
+    def close(self):
+        """Stop the worker processes (if any); later block products start them again."""
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
 
 
 class ReducedOperator:
@@ -310,7 +471,7 @@ def ritz_pairs(op, V, K, GV=None, HV=None, gap=None):
 
 
 def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5, complement="lam_c",
-                     probes=4, tol=None, check=True, **quad):
+                     probes=4, tol=None, check=True, workers=None, **quad):
     """The ``modes`` largest eigenpairs of L_s = A^-1 S, S = 1/2 (A L + L^T A) (module docstring), or
     as many fewer as end the kept set at a spectral gap (``cut_at_gap``; ``info["modes"]``).
 
@@ -320,7 +481,8 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
     reference, exact to ~eps; single-vector Lanczos may miss a copy of an exactly degenerate eigenvalue). eps: FMM precision, default 1e-3 (ritz: the same eigenvalue and DAA errors
     as at 1e-5 on the shipped cylinder, its own error dominating) or 1e-6 (lanczos). complement "lam_c" (default): the modes not kept follow the order at
     their mean eigenvalue (``complement_eigenvalue``, ``probes`` L solves); "pwa": at the plane-wave
-    limit. tol: eigsh's relative tolerance for "lanczos" (default 100 eps). Raises
+    limit. tol: eigsh's relative tolerance for "lanczos" (default 100 eps). workers: processes for the
+    block products (``FastGH``; the result does not depend on it). Raises
     ValueError for a wrongly oriented or open surface (sum_j H_ij far from 4 pi, as
     bem.added_mass_operator), modes outside 1..N-2, an unknown method or oversample < 1.
     ``info["seconds_by_phase"]``: near field, basis, products + Ritz (or eigensolve), s."""
@@ -332,11 +494,18 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
     eps = (1e-3 if method == "ritz" else 1e-6) if eps is None else eps
     if not oversample >= 1:
         raise ValueError(f"oversample: expected >= 1 (basis size / modes), got {oversample!r}")
-    op = FastGH(mesh, eps=eps, **quad)
+    op = FastGH(mesh, eps=eps, workers=workers, **quad)
+    try:
+        return _reduce(op, mesh, t0, K=int(modes), eps=eps, method=method, oversample=oversample,
+                       complement=complement, probes=probes, tol=tol, check=check)
+    finally:
+        op.close()
+
+
+def _reduce(op, mesh, t0, *, K, eps, method, oversample, complement, probes, tol, check):
     N = op.N
-    K = int(modes)
     if not 1 <= K <= N - 2:
-        raise ValueError(f"modes (fluid parameter fast_modes): expected 1 <= modes <= N - 2 = {N - 2} for mesh {mesh.name!r}, got {modes!r}")
+        raise ValueError(f"modes (fluid parameter fast_modes): expected 1 <= modes <= N - 2 = {N - 2} for mesh {mesh.name!r}, got {K!r}")
     h_rowsum = op.h_rowsum()
     if check:
         bem.check_row_sums(mesh, h_rowsum)
@@ -402,6 +571,7 @@ def cached_reduced_operator(mesh, folder, **params):
         r = ReducedOperator(*arrs[:4], lam_c=float(arrs[4]), info={"cached": str(path)})
         return r if r.Phi.shape[0] == n and r.Phi.shape[1] == r.lam.size else None
 
-    path = Path(folder) / f"fast-{operator_key(mesh, **params)}.npz"
+    key = operator_key(mesh, **{k: v for k, v in params.items() if k != "workers"})   # same result
+    path = Path(folder) / f"fast-{key}.npz"
     return bem.npz_cached(path, _ARRAYS, load, lambda: reduced_operator(mesh, **params),
                           max_bytes=8 << 30, keep=4, max_total=16 << 30)

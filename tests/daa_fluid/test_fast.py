@@ -261,3 +261,58 @@ def test_default_fmm_precision_holds_on_the_shipped_cylinder():
     errs = [rel(op.G(q), G @ q), rel(op.H(q), H @ q), rel(op.GT(q), G.T @ q), rel(op.HT(q), H.T @ q),
             rel(op.G_block(V), G @ V), rel(op.H_block(V), H @ V)]
     assert max(errs) <= op.precision, errs
+
+
+@pytest.fixture(scope="module")
+def worker_case():
+    """A 4,056-panel sphere (above fast._PARALLEL_MIN) and 9 densities (5 complex FMM calls: an odd
+    count, so one runs alone), their block products computed in this process."""
+    m = sphere(1.0, 4000)
+    assert m.n_cells >= fast._PARALLEL_MIN
+    V = np.random.default_rng(4).standard_normal((m.n_cells, 9))
+    serial = fast.FastGH(m, eps=1e-3, workers=1)
+    return m, V, serial.G_block(V), serial.H_block(V)
+
+
+def test_worker_processes_give_the_same_products(worker_case):
+    """The block products in 2 worker processes equal those of this process bit for bit (the same FMM
+    calls, fast._Workers), and also equal the single-vector products G q, H q to round-off."""
+    m, V, G1, H1 = worker_case
+    op = fast.FastGH(m, eps=1e-3, workers=2)
+    try:
+        G2, H2 = op.G_block(V), op.H_block(V)
+        assert op._pool is not None and len(op._pool._procs) == 2      # the workers did them
+    finally:
+        op.close()
+    assert np.array_equal(G1, G2) and np.array_equal(H1, H2)
+    assert np.abs(op.G(V[:, 8]) - G1[:, 8]).max() <= 1e-14 * np.abs(G1[:, 8]).max()
+    assert np.abs(op.H(V[:, 3]) - H1[:, 3]).max() <= 1e-14 * np.abs(H1[:, 3]).max()
+
+
+def test_a_failed_worker_is_reported_and_the_products_still_right(worker_case):
+    """A worker killed (as for memory) gives a RuntimeWarning naming the failure, and this process
+    does the products, with the same result."""
+    m, V, G1, _ = worker_case
+    op = fast.FastGH(m, eps=1e-3, workers=2)
+    op.G_block(V)
+    for p in op._pool._procs:
+        p.kill()
+        p.wait()
+    with pytest.warns(RuntimeWarning, match="worker process"):
+        G2 = op.G_block(V)
+    assert np.array_equal(G1, G2) and op._pool is None and op.workers == 1
+
+
+def test_workers_do_not_rerun_the_users_script(tmp_path):
+    """A user's script without an ``if __name__ == "__main__"`` guard runs once (multiprocessing's
+    spawn would re-run it in every worker)."""
+    import subprocess
+    import sys
+    script = tmp_path / "unguarded.py"
+    script.write_text("import numpy as np\nfrom fmus.daa_fluid import fast\nfrom fmus.geometry.generators import sphere\n"
+                      "print('script ran', flush=True)\nm = sphere(1.0, 4000)\n"
+                      "op = fast.FastGH(m, eps=1e-3, workers=2)\nop.G_block(np.ones((m.n_cells, 8)))\n"
+                      "assert op._pool is not None\nop.close()\nprint('done', flush=True)\n")
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ["script", "ran", "done"], res.stdout
