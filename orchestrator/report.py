@@ -41,7 +41,9 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
     ``structure``: rotary_inertia_factor, dt_stable (s), substeps_per_step = ceil(dt / dt_stable),
     rotary_frequency_shift; ``fluid``: added_mass (6 x 6, translations then rotations about
     ``added_mass_origin``, the wet surface's area centroid; kg, kg m, kg m2) and its translational
-    diagonal, operator_modes (contract 1.5); None for what a unit does not expose. ``warnings``: printed to ``stream`` as well."""
+    diagonal, operator_modes (contract 1.5); None for what a unit does not expose. ``warnings``: the
+    units' own (FMI log status warning, "<unit label>: <text>", printed when logged) and the
+    report's, printed to ``stream`` here."""
     s, f = master.structure, master.fluid
     st = {"rotary_inertia_factor": _scalar(s, "rotary_inertia_factor"),
           "dt_stable": _scalar(s, "dt_stable"), "rotary_frequency_shift":
@@ -81,7 +83,10 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
             "(daa_fluid: fast_modes; docs/bem.md §8)")
     for w in warnings:
         print(f"warning: {w}", file=stream)
-    return {"structure": st, "fluid": fl, "warnings": warnings}
+    # the units' own warnings (FMI log status warning), printed when logged (fmu.FMUUnit._log)
+    logged = [f"{u.label}: {m.split('] ', 1)[1]}" for u in (s, f) for m in getattr(u, "messages", ())
+              if m.startswith("[WARNING] ")]
+    return {"structure": st, "fluid": fl, "warnings": logged + warnings}
 
 
 def final_diagnostics(master, diagnostics, steps: int):

@@ -164,6 +164,17 @@ def test_operator_modes_reported_and_a_reduced_operator_noted():
     assert diag(float("nan"))["fluid"]["operator_modes"] is None
 
 
+def test_units_logged_warnings_reach_the_summary():
+    """A unit's FMI log messages of status warning go into the summary's warnings, named by the unit
+    (not printed again: the master printed them when logged); other statuses do not."""
+    f = _FakeUnit({})
+    f.label, f.messages = "fluid FMU x.fmu (X)", ["[OK] fine", "[WARNING] daa_fluid: a slower path", "[ERROR] e"]
+    master = SimpleNamespace(structure=_FakeUnit({}), fluid=f, Af=np.ones(2), xf=np.zeros((2, 3)))
+    err = io.StringIO()
+    d = report.unit_diagnostics(master, 1e-6, stream=err)
+    assert d["warnings"] == ["fluid FMU x.fmu (X): daa_fluid: a slower path"] and err.getvalue() == ""
+
+
 def test_rotary_shift_warning_threshold():
     def diag(shift):
         s = _FakeUnit({"rotary_inertia_factor": 2.0, "dt_stable": 3e-7,

@@ -11,10 +11,12 @@ Incident wave (parameter ``history``):
                  (build time), after the arrival at the standoff point.
 """
 import os
+import warnings
 from importlib import import_module
 from pathlib import Path
 
 import numpy as np
+from pythonfmu.enums import Fmi2Status
 
 _pkg = __name__ + "_pkg"
 _base = import_module(_pkg + ".slavebase")
@@ -67,9 +69,10 @@ class DAAFluidSlave(_base.UnitSlave):
               "daa1/daa2, at the plane-wave limit under the other orders, docs/bem.md 8)",
               kind="String", choices=("dense", "fast")),
         Param("fast_modes", 400, "", "modes kept by operator = fast (at most; fewer where the count would "
-              "split a degenerate set); displacements within 1e-3 of dense need the wavelengths "
-              "sqrt(pi S / K) (S the wetted area) down to ~0.2 of the pulse length, docs/bem.md 8",
-              kind="Integer"),
+              "split a degenerate set); results converge to the dense operator's as it grows (the "
+              "shipped cylinders' displacements to 1e-3 of peak at 800 of their 1,984 panels; no rule "
+              "predicts the count for another body or load: raise it until the results hold), "
+              "docs/bem.md 8", kind="Integer"),
     )
 
     def _wave(self, rho, c):
@@ -111,6 +114,17 @@ class DAAFluidSlave(_base.UnitSlave):
         return Path(os.environ.get("UNDEX_CACHE", Path.home() / ".cache" / "undex-cosim" / "fmus")) / "bem"
 
     def make_solver(self):
+        """The fluid, its operator assembled; the solvers' Python warnings (e.g. a reduced operator's
+        complement kept at the plane-wave limit, FMM worker processes that failed) go to the FMI log
+        as warnings, which the master prints and keeps in summary.json."""
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            fluid = self._make_fluid()
+        for w in caught:
+            self.log(f"daa_fluid: {w.message}", status=Fmi2Status.warning)
+        return fluid
+
+    def _make_fluid(self):
         rho, c = self.param("rho"), self.param("c")
         fs = None
         if self.param("free_surface"):

@@ -129,3 +129,16 @@ def test_summary_reports_the_modes_kept(errors):
         kept = d[name, K]["fluid"]["operator_modes"]
         assert K - 8 <= kept <= K, (K, kept)
         assert any("fast_modes" in w and f"{kept} of its 1984" in w for w in d[name, K]["warnings"])
+
+
+def test_a_fluid_warning_reaches_the_summary(tmp_path, fmu_cache):
+    """The fluid unit's own warning (daa2d on a reduced operator keeps the complement at the
+    plane-wave limit, orders.py) goes through the FMI log into summary.json's warnings, named by
+    the unit."""
+    case = load_case("paper_5_1_longitudinal", output_dir=tmp_path / "out")
+    case = case.replace({"output.plots": False, "output.snapshots": [], "time.end": 2e-5,
+                         "fluid.parameters.operator": "fast", "fluid.parameters.order": "daa2d"})
+    summary = run_case(case, cache=fmu_cache, progress=False)
+    assert summary["status"] == "completed", summary["message"]
+    w = [x for x in summary["diagnostics"]["warnings"] if "plane-wave limit" in x]
+    assert len(w) == 1 and w[0].startswith("fluid FMU") and "daa2d" in w[0], summary["diagnostics"]["warnings"]
