@@ -6,6 +6,7 @@ Run from the repository root:
     python tests/benchmarks/bench_hull.py mdparse [--k K] [--points N]
     python tests/benchmarks/bench_hull.py setup [--k K ...] [--steps N] [--array-only auto|true|false]
     python tests/benchmarks/bench_hull.py run [--k K] [--operator dense|fast] [--fast-modes M] [--end T]
+    python tests/benchmarks/bench_hull.py convergence [--k K] [--modes M ...] [--end T]
 
 The meshes are the shipped ``hull_demo`` case's with both element sizes multiplied by K (K = 1:
 the full 201,136 particles / 49,434 panels; K = 3.17: ~20,000 / ~5,000). Every phase prints its
@@ -39,6 +40,12 @@ checks, set-up, steps, recording, post-processing; ``--end`` s of response) and 
 wall time of every phase and the peak RSS. ``--fluid plane_wave`` puts the plane-wave fluid (the
 same keel loading, no boundary-element operator) on the fluid mesh: every other phase at full
 size while the fast operator's set-up is out of reach.
+
+``convergence`` runs the case at size K (default 3.17: ~20,000 particles, ~5,000 panels, where
+the dense operator fits) with the dense operator and with the fast one at each of ``--modes``,
+and prints the fast runs' largest differences from the dense run over the whole recorded history
+(particles, panels, probes) as fractions of the dense run's peak, with the modes kept and the
+resolved wavelength sqrt(pi S / K) against the pulse length c theta (docs/bem.md §8).
 
 ``mdparse`` writes the shell FMU's model description with one Real per value (contract 1.4,
 ``array_only = false``) for N points (default the full case's 201,136) after the layout of the
@@ -367,6 +374,65 @@ def run(k: float, operator: str, modes: int, end: float | None, fluid: str = "da
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _scaled_case_text(k: float, operator: str, modes: int, end: float | None) -> str:
+    text = CASE.read_text()
+    spec = case_spec()
+    for role in ("structure", "fluid"):
+        size = spec[role]["mesh"]["element_size"]
+        text = text.replace(f"element_size = {size!r}", f"element_size = {size * k!r}", 1)
+    text = text.replace('operator = "fast"', f'operator = "{operator}", fast_modes = {modes}')
+    if end is not None:
+        text = text.replace("end = 2.0e-3", f"end = {end!r}")
+    return "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
+
+
+def convergence(k: float, modes: list[int], end: float | None) -> None:
+    """The fast operator against the dense one on the hull case at size k (module docstring)."""
+    from orchestrator.case import load_case
+    from orchestrator.results import open_results
+    from orchestrator.run import run_case
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_hull_conv_"))
+    spec = case_spec()
+    fl = spec["fluid"]["parameters"]
+    from fmus.wave.incident import similitude
+    R = float(np.linalg.norm(np.subtract(fl["standoff"], fl["charge"])))
+    ctheta = fl["c"] * float(similitude(fl["explosive"], fl["W"], R)["theta"])
+
+    def one(operator, K):
+        (tmp / "case.toml").write_text(_scaled_case_text(k, operator, K, end))
+        case = load_case(tmp / "case.toml", output_dir=tmp / f"out_{operator}_{K}")
+        case = case.replace({"output.plots": False, "output.every": 1})
+        t0 = time.perf_counter()
+        summ = run_case(case, progress=False)
+        wall = time.perf_counter() - t0
+        if summ["status"] != "completed":
+            raise SystemExit(f"{operator} {K}: {summ['status']}: {summ['message']}")
+        with open_results(summ["results"]) as f:
+            out = {"u": f["structure/u"][:], "v": f["structure/v"][:], "p": f["fluid/p"][:]}
+            out.update({n: f["probes"][n][:] for n in f["probes"] if "p_inc" not in n})
+        return out, summ["diagnostics"]["fluid"]["operator_modes"], wall
+
+    try:
+        print(f"hull_demo at element sizes x {k:g}, c theta = {ctheta:.3f} m", flush=True)
+        dense, n_modes, wall = one("dense", 0)
+        print(f"  dense: {n_modes} modes (= panels), {wall:.0f} s end to end", flush=True)
+        from fmus.geometry import generators
+        m = dict(spec["fluid"]["mesh"])
+        m.pop("generator")
+        m["element_size"] *= k
+        S = float(generators.hull(**m).cell_areas().sum())
+        for K in modes:
+            got, kept, wall = one("fast", K)
+            err = {n: float(np.abs(got[n] - dense[n]).max() / np.abs(dense[n]).max()) for n in dense}
+            ell = np.sqrt(np.pi * S / kept)
+            print(f"  fast K = {K} (kept {kept} of {n_modes}, {kept / n_modes:.0%}; l_K = {ell:.2f} m = "
+                  f"{ell / ctheta:.2f} c theta; {wall:.0f} s): " +
+                  ", ".join(f"{n} {e:.1e}" for n, e in err.items()), flush=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def synthetic_model_description(src, n: int, out) -> tuple[int, int]:
     """Write ``out`` (an archive with only modelDescription.xml): the structure model description
     of FMU ``src`` rewritten for ``n`` points. Returns (bytes, variables)."""
@@ -464,7 +530,7 @@ def exponents() -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("what", choices=("inproc", "fmu", "mdparse", "setup", "run"))
+    ap.add_argument("what", choices=("inproc", "fmu", "mdparse", "setup", "run", "convergence"))
     ap.add_argument("--k", type=float, nargs="+", default=[3.17],
                     help="element-size factors (1 = the shipped case)")
     ap.add_argument("--steps", type=int, default=10)
@@ -473,12 +539,17 @@ def main(argv=None) -> int:
     ap.add_argument("--array-only", default="auto", choices=("auto", "true", "false"),
                     help="setup: the FMUs' config.array_only")
     ap.add_argument("--fast-modes", type=int, default=100, help="run: fast_modes of operator fast")
+    ap.add_argument("--modes", type=int, nargs="+", default=[400, 800, 1200],
+                    help="convergence: the fast_modes compared with dense")
     ap.add_argument("--end", type=float, default=None, help="run: end time, s (default the case's)")
     ap.add_argument("--fluid", choices=("daa_fluid", "plane_wave"), default="daa_fluid",
                     help="run: plane_wave replaces the boundary elements (all other phases at any K)")
     a = ap.parse_args(argv)
     if a.what == "run":
         run(a.k[0], a.operator, a.fast_modes, a.end, a.fluid)
+        return 0
+    if a.what == "convergence":
+        convergence(a.k[0], a.modes, a.end)
         return 0
     if a.what == "setup":
         ao = {"auto": "auto", "true": True, "false": False}[a.array_only]
