@@ -14,8 +14,9 @@ applied to a vector; ``G_block``/``H_block`` apply it to many vectors, two per F
 
 Transposes (for S = 1/2 (A L + L^T A)): (G^T q)_i = A_i sum_j q_j / r_ij (far) = A_i FMM(charges q),
 (H^T q)_i = a_i . sum_j q_j (x_i - x_j) / r_ij^3 (far) = a_i . FMM field (-gradient) of the charges q, plus C^T.
-L = H^-1 G: GMRES on H (second kind, 2 pi I + compact) with the incomplete LU of the near-field H (C_H
-with the diagonal; scipy.sparse.linalg.spilu, drop_tol 1e-3, fill factor 2) as preconditioner.
+L = H^-1 G: GMRES on H (second kind, 2 pi I + compact), unpreconditioned: it converges in 4 H products
+to 1e-2 and 7-8 to 1e-5 on the cylinder, a hull and spheres up to 8k panels (the incomplete LU of the
+near-field H saved at most one product there and cost 36 s at 50k panels; docs/bem.md §8).
 
 Eigenbasis (``reduced_operator``): by default ("ritz") the m = 1.5 K lowest modes of the mesh's
 Laplace-Beltrami operator (``smooth_basis``) span the smooth leading modes of L_s; the block products
@@ -159,10 +160,12 @@ class _Workers:
     def close(self):
         for p in self._procs:
             try:
-                p.stdin.close()
+                p.stdin.close()             # the worker ends at the end of its input
                 p.wait(timeout=10)
             except Exception:
                 p.kill()
+                p.wait()
+            p.stdout.close()
         self._procs = []
 
 
@@ -238,9 +241,7 @@ class FastGH:
         rows, cols = np.concatenate([ii, diag]), np.concatenate([jj, diag])
         self.CG = sp.csr_matrix((np.concatenate([g - g1, gii]), (rows, cols)), shape=(N, N))
         self.CH = sp.csr_matrix((np.concatenate([h - h1, np.full(N, 2 * np.pi)]), (rows, cols)), shape=(N, N))
-        self.Hnear = sp.csc_matrix((np.concatenate([h, np.full(N, 2 * np.pi)]), (rows, cols)), shape=(N, N))
         self.n_near = ii.size
-        self._lu = None
         self.n_fmm = 0                                               # FMM calls so far (cost counter)
         self.n_densities = 0                                         # of which block densities (G_block, H_block)
 
@@ -273,24 +274,21 @@ class FastGH:
         fld = self._lfmm(charges=q, field=True)[1].real                           # (3, N)
         return np.einsum("id,di->i", self.av, fld) + self.CH.T @ q
 
-    def _solve(self, apply, b, trans, x0, rtol):
-        if self._lu is None:     # incomplete LU: the complete one fills in superlinearly (47 s at 8k panels)
-            self._lu = spla.spilu(self.Hnear, drop_tol=1e-3, fill_factor=2)
+    def _solve(self, apply, b, x0, rtol):
         N = self.N
         op = spla.LinearOperator((N, N), matvec=apply, dtype=float)
-        M = spla.LinearOperator((N, N), matvec=lambda r: self._lu.solve(r, trans=trans), dtype=float)
-        x, info = spla.gmres(op, b, x0=x0, rtol=rtol, atol=0.0, restart=60, maxiter=20, M=M)
+        x, info = spla.gmres(op, b, x0=x0, rtol=rtol, atol=0.0, restart=60, maxiter=20)
         if info != 0:
             raise RuntimeError(f"fast fluid operator: GMRES on H did not reach rtol {rtol:g} ({info} iterations)")
         return x
 
     def L(self, q, rtol=None, x0=None):
         """L q = H^-1 G q [m * q] (GMRES to ``rtol``, default 10 eps)."""
-        return self._solve(self.H, self.G(q), "N", x0, 10 * self.eps if rtol is None else rtol)
+        return self._solve(self.H, self.G(q), x0, 10 * self.eps if rtol is None else rtol)
 
     def LT(self, w, rtol=None, x0=None):
         """L^T w = G^T H^-T w."""
-        return self.GT(self._solve(self.HT, w, "T", x0, 10 * self.eps if rtol is None else rtol))
+        return self.GT(self._solve(self.HT, w, x0, 10 * self.eps if rtol is None else rtol))
 
     def h_rowsum(self):
         """sum_j H_ij (N,) = H 1 (4 pi on a closed surface with normals into the fluid)."""

@@ -13,7 +13,7 @@ ru_maxrss is that size's peak), the default set-up's phases:
   products  G V and H V by block FMM (2 m densities); above --full-max panels 16 densities (8 calls) of
             each is timed and scaled to m (printed "est.");
   ritz      the K x K... m x m Rayleigh-Ritz (0 where the products are estimated);
-  lam_c     the complement eigenvalue: the ILU preconditioner + 4 L solves (one timed);
+  lam_c     the complement eigenvalue: 4 L solves (one timed);
   step      one daa2 (with the lam_c complement) / daa2d communication step on an N x K basis (a random
             A-orthonormal Phi: the step's cost does not depend on the values), median of 20 after 5
             warm-up steps, moving wall;
@@ -70,16 +70,13 @@ def one_size(n_target, K, eps, oversample, full_max, probes):
         Phi = np.linalg.qr(V[:, :K] * np.sqrt(mesh.cell_areas())[:, None])[0] / np.sqrt(mesh.cell_areas())[:, None]
         out["ritz_s"] = 0.0
     del GV, HV, V
-    t0 = time.perf_counter()
-    op.L(np.ones(N))                                            # builds the ILU preconditioner
-    out["ilu_s"] = time.perf_counter() - t0
     qq = np.random.default_rng(0).normal(size=N)
     c0 = op.n_fmm
     t0 = time.perf_counter()
     op.L(qq)
     out["L_s"] = time.perf_counter() - t0
     out["L_fmm"] = op.n_fmm - c0
-    out["complement_s"] = out["ilu_s"] + probes * out["L_s"]
+    out["complement_s"] = probes * out["L_s"]
     out["setup_s"] = sum(out[k] for k in ("near_s", "basis_s", "products_s", "ritz_s", "complement_s"))
     A = mesh.cell_areas()
     lam = np.sort(np.random.default_rng(2).uniform(0.05, 1.0, K))
@@ -294,7 +291,7 @@ def main():
         est = " (est. from one 16-density chunk)" if r["products_estimated"] else ""
         print(f"N {r['N']:6d} K {r['K']} m {r['m']}: set-up {r['setup_s']:.0f} s = near {r['near_s']:.1f} s "
               f"({r['near_pairs']} pairs) + basis {r['basis_s']:.1f} s + G V, H V {r['products_s']:.0f} s{est} "
-              f"+ Ritz {r['ritz_s']:.1f} s + lam_c {r['complement_s']:.1f} s (ILU {r['ilu_s']:.1f} s, L solve "
+              f"+ Ritz {r['ritz_s']:.1f} s + lam_c {r['complement_s']:.1f} s (L solve "
               f"{r['L_s']:.2f} s, {r['L_fmm']} FMM); step daa2 {r['step_daa2_ms']:.1f} ms, daa2d "
               f"{r['step_daa2d_ms']:.1f} ms; RSS {r['rss_mb']:.0f} MB", flush=True)
     if len(rows) >= 2:

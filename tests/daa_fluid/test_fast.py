@@ -276,14 +276,21 @@ def worker_case():
 
 def test_worker_processes_give_the_same_products(worker_case):
     """The block products in 2 worker processes equal those of this process bit for bit (the same FMM
-    calls, fast._Workers), and also equal the single-vector products G q, H q to round-off."""
+    calls, fast._Workers), and also equal the single-vector products G q, H q to round-off; stopping
+    them leaves no open pipe behind (no ResourceWarning, which the fluid unit would forward)."""
+    import gc
+    import warnings
     m, V, G1, H1 = worker_case
-    op = fast.FastGH(m, eps=1e-3, workers=2)
-    try:
-        G2, H2 = op.G_block(V), op.H_block(V)
-        assert op._pool is not None and len(op._pool._procs) == 2      # the workers did them
-    finally:
-        op.close()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        op = fast.FastGH(m, eps=1e-3, workers=2)
+        try:
+            G2, H2 = op.G_block(V), op.H_block(V)
+            assert op._pool is not None and len(op._pool._procs) == 2      # the workers did them
+        finally:
+            op.close()
+        gc.collect()
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)], [str(w.message) for w in caught]
     assert np.array_equal(G1, G2) and np.array_equal(H1, H2)
     assert np.abs(op.G(V[:, 8]) - G1[:, 8]).max() <= 1e-14 * np.abs(G1[:, 8]).max()
     assert np.abs(op.H(V[:, 3]) - H1[:, 3]).max() <= 1e-14 * np.abs(H1[:, 3]).max()
