@@ -190,11 +190,16 @@ def _serve():
 
 
 def available_cores():
-    """Cores this process may run on (its CPU affinity), at least 1."""
+    """Cores this process may use: its CPU affinity, at most $OMP_NUM_THREADS when that is set (the
+    budget a scheduler such as the sweep runner gives a process), at least 1."""
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        n = len(os.sched_getaffinity(0))
     except AttributeError:                          # not on Linux
-        return max(1, os.cpu_count() or 1)
+        n = os.cpu_count() or 1
+    omp = os.environ.get("OMP_NUM_THREADS", "").strip()
+    if omp.isdigit() and int(omp) >= 1:
+        n = min(n, int(omp))
+    return max(1, n)
 
 
 def fmm_iprec(eps):

@@ -20,7 +20,8 @@ ru_maxrss is that size's peak), the default set-up's phases:
   rss       peak resident set (ru_maxrss) of the process, MB.
 Fitted exponents: slope of log(cost) vs log(N) over the measured sizes.
 Threads: 1 by default (--threads). On the shared 2-core machine (load ~12-16) multi-threaded OpenBLAS
-spin-waits: the N x K float32 mat-vecs of a step took 17x longer with 2 threads than with 1.
+spin-waits: the N x K float32 mat-vecs of a step took 17x longer with 2 threads than with 1. The
+block products use one FMM worker process per core (--workers; fast.FastGH), whatever --threads.
 """
 import argparse
 import json
@@ -39,7 +40,7 @@ def _rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def one_size(n_target, K, eps, oversample, full_max, probes):
+def one_size(n_target, K, eps, oversample, full_max, probes, workers):
     from fmus.daa_fluid import fast
     from fmus.daa_fluid.daa import DAAFluid
     from fmus.wave.incident import IncidentWave
@@ -50,7 +51,7 @@ def one_size(n_target, K, eps, oversample, full_max, probes):
     m = min(N - 2, int(np.ceil(oversample * K)))
     out = {"N": N, "K": K, "m": m, "eps": eps}
     t0 = time.perf_counter()
-    op = fast.FastGH(mesh, eps=eps)
+    op = fast.FastGH(mesh, eps=eps, workers=workers)
     out["near_s"] = time.perf_counter() - t0
     out["near_pairs"] = op.n_near
     t0 = time.perf_counter()
@@ -248,6 +249,8 @@ def main():
     ap.add_argument("--eps", type=float, default=1e-3)
     ap.add_argument("--full-max", type=int, default=2500,
                     help="largest N whose G V, H V products are run in full (beyond: one chunk, extrapolated)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="FMM worker processes of the block products (default: one per core)")
     ap.add_argument("--threads", type=int, default=1,
                     help="OMP/OpenBLAS threads of the measured process (0: leave the environment's)")
     ap.add_argument("--study", action="store_true")
@@ -278,7 +281,8 @@ def main():
     rows = []
     for n in a.sizes:
         arg = json.dumps({"n_target": n, "K": min(a.modes, n // 4), "eps": a.eps, "oversample": 1.5,
-                          "full_max": a.full_max, "probes": 4})
+                          "full_max": a.full_max, "probes": 4,
+                          "workers": a.workers or len(os.sched_getaffinity(0))})
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
         if a.threads:
             env.update(OMP_NUM_THREADS=str(a.threads), OPENBLAS_NUM_THREADS=str(a.threads))

@@ -323,3 +323,19 @@ def test_workers_do_not_rerun_the_users_script(tmp_path):
     res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.split() == ["script", "ran", "done"], res.stdout
+
+
+def test_worker_count_follows_the_process_core_budget(monkeypatch):
+    """One FMM worker per core the process may use, at most $OMP_NUM_THREADS (a sweep member's
+    budget, orchestrator/sweep.py)."""
+    import os
+    cores = len(os.sched_getaffinity(0))
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    assert fast.available_cores() == cores
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert fast.available_cores() == 1
+    assert fast.FastGH(sphere(1.0, 96, kind="quad"), eps=1e-3).workers == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "64")
+    assert fast.available_cores() == cores
+    with pytest.raises(ValueError, match="workers"):
+        fast.FastGH(sphere(1.0, 96, kind="quad"), eps=1e-3, workers=0)
