@@ -86,6 +86,7 @@ _ROOT_OFFSET = 1e-3 * np.array([1.234567, 0.876543, 0.561237])
 #: worker's start-up, ~1 s, outweighs the FMM calls it saves)
 _PARALLEL_MIN = 4000
 _CHUNK = 16                   # complex columns per worker task at most (16 N complex numbers each way)
+_BATCH = 64                   # complex columns a block product forms at a time (64 N complex numbers)
 
 
 def _fmm_call(src, dipvec, target, iprec, charges=None, dipstr=None, field=False):
@@ -302,23 +303,28 @@ class FastGH:
     def G_block(self, Q):
         """G Q for the columns of Q (N, m), two columns per FMM call (real and imaginary part)."""
         Q = np.asarray(Q, float)
-        return self._block(self.A[:, None] * Q, "charge", 1.0, self.CG @ Q)
+        return self._block(Q, self.A, "charge", 1.0, self.CG @ Q)
 
     def H_block(self, Q):
         """H Q for the columns of Q (N, m), as ``G_block``."""
         Q = np.asarray(Q, float)
-        return self._block(Q, "dipole", -1.0, self.CH @ Q)
+        return self._block(Q, None, "dipole", -1.0, self.CH @ Q)
 
-    def _block(self, D, kind, sign, near):
-        """near + sign * (FMM sums of the columns of D as ``kind`` densities), paired into complex
-        columns (the last one alone when m is odd)."""
-        m = D.shape[1]
-        Z = D[:, 0::2].astype(complex)
-        Z[:, :m // 2] += 1j * D[:, 1::2]
-        far = self._far(kind, Z)
+    def _block(self, Q, scale, kind, sign, near):
+        """near + sign * (FMM sums of the columns of Q, times ``scale`` (N,) if given, as ``kind``
+        densities), columns (2k, 2k + 1) paired into one complex density (the last one alone when m
+        is odd), ``_BATCH`` complex densities at a time (bounding the temporaries)."""
+        m = Q.shape[1]
         out = np.array(near, float)
-        out[:, 0::2] += sign * far.real
-        out[:, 1::2] += sign * far.imag[:, :m // 2]
+        for k0 in range(0, m, 2 * _BATCH):
+            D = Q[:, k0:k0 + 2 * _BATCH]
+            D = D if scale is None else scale[:, None] * D
+            mb = D.shape[1]
+            Z = D[:, 0::2].astype(complex)
+            Z[:, :mb // 2] += 1j * D[:, 1::2]
+            far = self._far(kind, Z)
+            out[:, k0:k0 + mb:2] += sign * far.real
+            out[:, k0 + 1:k0 + mb:2] += sign * far.imag[:, :mb // 2]
         self.n_densities += m
         return out
 

@@ -296,6 +296,18 @@ def test_worker_processes_give_the_same_products(worker_case):
     assert np.abs(op.H(V[:, 3]) - H1[:, 3]).max() <= 1e-14 * np.abs(H1[:, 3]).max()
 
 
+def test_block_products_do_not_depend_on_the_batch(worker_case, monkeypatch):
+    """The block products form fast._BATCH complex densities at a time (bounding their temporaries);
+    the batch changes no bit of the result (the same column pairs, the same FMM calls)."""
+    m, V, G1, H1 = worker_case
+    monkeypatch.setattr(fast, "_BATCH", 4)        # 4 + 1 complex columns: workers, then in process
+    op = fast.FastGH(m, eps=1e-3, workers=2)
+    try:
+        assert np.array_equal(op.G_block(V), G1) and np.array_equal(op.H_block(V), H1)
+    finally:
+        op.close()
+
+
 def test_a_failed_worker_is_reported_and_the_products_still_right(worker_case):
     """A worker killed (as for memory) gives a RuntimeWarning naming the failure, and this process
     does the products, with the same result."""
