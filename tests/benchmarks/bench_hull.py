@@ -329,18 +329,10 @@ def run(k: float, operator: str, modes: int, end: float | None, fluid: str = "da
     from orchestrator.case import load_case
     from orchestrator.monitor import DivergenceMonitor
 
-    text = CASE.read_text()
-    spec = case_spec()
-    for role in ("structure", "fluid"):
-        size = spec[role]["mesh"]["element_size"]
-        text = text.replace(f"element_size = {size!r}", f"element_size = {size * k!r}", 1)
-    text = text.replace('operator = "fast"', f'operator = "{operator}", fast_modes = {modes}')
+    text = _scaled_case_text(k, operator, modes, end)
     if fluid == "plane_wave":     # every phase but the boundary-element operator, at any size
         text = re.sub(r'unit = "daa_fluid"\nmesh = (.*)\nparameters = .*\n',
                       lambda m: f'unit = "plane_wave"\nmesh = {m.group(1)}\n' + PLANE_WAVE, text)
-    if end is not None:
-        text = text.replace("end = 2.0e-3", f"end = {end!r}")
-        text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
     tmp = Path(tempfile.mkdtemp(prefix="bench_hull_"))
     t: dict = {}
     undo = [_timed(run_module, "build_case", lambda a: "build (both FMUs, or reuse)", t),
@@ -375,6 +367,8 @@ def run(k: float, operator: str, modes: int, end: float | None, fluid: str = "da
 
 
 def _scaled_case_text(k: float, operator: str, modes: int, end: float | None) -> str:
+    """hull_demo's case text with both element sizes x k, the fluid's operator and fast_modes, and
+    (if given) the end time ``end`` s without the snapshots."""
     text = CASE.read_text()
     spec = case_spec()
     for role in ("structure", "fluid"):
@@ -383,7 +377,8 @@ def _scaled_case_text(k: float, operator: str, modes: int, end: float | None) ->
     text = text.replace('operator = "fast"', f'operator = "{operator}", fast_modes = {modes}')
     if end is not None:
         text = text.replace("end = 2.0e-3", f"end = {end!r}")
-    return "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
+        text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
+    return text
 
 
 def convergence(k: float, modes: list[int], end: float | None) -> None:
@@ -402,7 +397,7 @@ def convergence(k: float, modes: list[int], end: float | None) -> None:
     def one(operator, K):
         (tmp / "case.toml").write_text(_scaled_case_text(k, operator, K, end))
         case = load_case(tmp / "case.toml", output_dir=tmp / f"out_{operator}_{K}")
-        case = case.replace({"output.plots": False, "output.every": 1})
+        case = case.replace({"output.plots": False, "output.every": 1, "output.snapshots": []})
         t0 = time.perf_counter()
         summ = run_case(case, progress=False)
         wall = time.perf_counter() - t0
