@@ -83,7 +83,7 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
             "(daa_fluid: fast_modes; docs/bem.md §8)")
     for w in warnings:
         print(f"warning: {w}", file=stream)
-    # the units' own warnings (FMI log status warning), printed when logged (fmu.FMUUnit._log)
+    # the units' own warnings (FMI log status warning), printed when logged (fmu.Unit._log)
     logged = [f"{u.label}: {m.split('] ', 1)[1]}" for u in (s, f) for m in getattr(u, "messages", ())
               if m.startswith("[WARNING] ")]
     return {"structure": st, "fluid": fl, "warnings": logged + warnings}

@@ -124,10 +124,14 @@ class _Workers:
     def __init__(self, count, setup):
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
         cmd = [sys.executable, "-c", f"import {__name__} as m; m._serve()"]
-        self._procs = [subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-                       for _ in range(int(count))]
-        for p in self._procs:
-            self._send(p, setup)
+        self._procs = []
+        try:
+            for _ in range(int(count)):
+                self._procs.append(subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env))
+                self._send(self._procs[-1], setup)
+        except BaseException:
+            self.close()                    # none left running when one could not start
+            raise
 
     @staticmethod
     def _send(p, obj):
@@ -333,17 +337,17 @@ class FastGH:
         ``_CHUNK`` columns) when there are any, else here; the same FMM calls either way."""
         j = Z.shape[1]
         self.n_fmm += j
-        pool = self._workers(j)
-        if pool is not None:
-            size = min(_CHUNK, -(-j // (2 * self.workers)))      # >= 2 tasks a worker: balance
-            try:
+        try:
+            pool = self._workers(j)
+            if pool is not None:
+                size = min(_CHUNK, -(-j // (2 * self.workers)))      # >= 2 tasks a worker: balance
                 return np.concatenate(pool.map([(kind, Z[:, k:k + size]) for k in range(0, j, size)]), axis=1)
-            except Exception as exc:            # e.g. a worker killed for memory: this process then
-                self.close()                    # does them, with the same result
-                self.workers = 1
-                warnings.warn(f"fast fluid operator: the FMM worker processes failed ({type(exc).__name__}: "
-                              f"{exc}); continuing in this process (same result, slower)", RuntimeWarning,
-                              stacklevel=3)
+        except Exception as exc:    # a worker that could not start, or died (killed for memory, say):
+            self.close()            # this process does the calls, with the same result (an FMM error
+            self.workers = 1        # of its own then reaches the caller from here)
+            warnings.warn(f"fast fluid operator: the FMM worker processes failed ({type(exc).__name__}: "
+                          f"{exc}); continuing in this process (same result, slower)", RuntimeWarning,
+                          stacklevel=3)
         return _potentials(self._setup, kind, Z)
 
     def _workers(self, calls):

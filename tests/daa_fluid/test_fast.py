@@ -322,6 +322,17 @@ def test_a_failed_worker_is_reported_and_the_products_still_right(worker_case):
     assert np.array_equal(G1, G2) and op._pool is None and op.workers == 1
 
 
+def test_workers_that_cannot_start_are_reported_and_the_products_still_right(worker_case, monkeypatch):
+    """No worker process can start (here: no such interpreter): a RuntimeWarning, and this process
+    does the products, with the same result."""
+    m, V, G1, _ = worker_case
+    monkeypatch.setattr(fast.sys, "executable", "/nonexistent/python3")
+    op = fast.FastGH(m, eps=1e-3, workers=2)
+    with pytest.warns(RuntimeWarning, match="worker processes failed"):
+        G2 = op.G_block(V)
+    assert np.array_equal(G1, G2) and op._pool is None and op.workers == 1
+
+
 def test_workers_do_not_rerun_the_users_script(tmp_path):
     """A user's script without an ``if __name__ == "__main__"`` guard runs once (multiprocessing's
     spawn would re-run it in every worker)."""
