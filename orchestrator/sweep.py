@@ -354,17 +354,19 @@ def _fmu_mesh(fmu_path):
     return SurfaceMesh.load(folder / "resources" / "mesh.npz"), folder
 
 
-def _daa_settings(spec) -> tuple[str, bool, str]:
-    """(order, operator_cache, operator) of a daa_fluid spec, with the unit's defaults."""
+def _daa_settings(spec) -> tuple[str, bool, str, int]:
+    """(order, operator_cache, operator, dense_max_panels) of a daa_fluid spec, with the unit's defaults."""
+    from fmus.daa_fluid.fast import DENSE_MAX_PANELS
     p = spec.parameters
     return (str(p.get("order", "daa2")), bool(p.get("operator_cache", True)),
-            str(p.get("operator", "dense")))
+            str(p.get("operator", "auto")), int(p.get("dense_max_panels", DENSE_MAX_PANELS)))
 
 
 def prepare_operators(members, paths, *, log=print) -> list[dict]:
     """Assemble the BEM operator of every distinct daa_fluid FMU the members use, once, into the
     operator cache its slave reads (``$UNDEX_CACHE/bem``), so that no member assembles it."""
     from fmus.daa_fluid import bem
+    from fmus.daa_fluid.fast import choose_operator
 
     from .fmu import default_cache
     folder = default_cache() / "bem"
@@ -373,12 +375,14 @@ def prepare_operators(members, paths, *, log=print) -> list[dict]:
         spec = m.case.fluid
         if spec.unit != "daa_fluid":
             continue
-        order, use_cache, operator = _daa_settings(spec)
+        order, use_cache, operator, dense_max = _daa_settings(spec)
         fmu = paths[m.name]["fluid"]
-        if order == "pwa" or not use_cache or operator != "dense" or fmu in done:
+        if order == "pwa" or not use_cache or operator == "fast" or fmu in done:
             continue       # the fast operator has its own cache, filled by the first member
         done.add(fmu)
         mesh, unz = _fmu_mesh(fmu)
+        if choose_operator(operator, mesh.n_cells, dense_max) != "dense":
+            continue
         baked = list(unz.glob("resources/*/daa_fluid/bem.py"))
         if not baked or baked[0].read_bytes() != Path(bem.__file__).read_bytes():
             log(f"warning: {fmu.name}: its BEM code differs from this installation's; "

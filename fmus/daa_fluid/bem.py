@@ -33,7 +33,7 @@ from scipy.spatial import cKDTree
 
 __all__ = ["panel_geometry", "triangle_rule", "assemble_GH", "near_field", "polygon_inverse_r_integral",
            "added_mass_operator", "cached_added_mass_operator", "BEMResult", "rigid_modes",
-           "rigid_added_mass"]
+           "rigid_added_mass", "OperatorTooLarge", "dense_peak_bytes", "check_dense_fits"]
 
 # Dunavant (1985) degree-5 7-point rule on the reference triangle: barycentric coordinates, weights (sum 1).
 _A1, _B1 = 0.059715871789770, 0.470142064105115
@@ -198,6 +198,33 @@ class BEMResult:
         return self.A.nbytes + self.S.nbytes + self.lam.nbytes + self.Phi.nbytes + self.h_rowsum.nbytes
 
 
+class OperatorTooLarge(ValueError):
+    """The dense operator of a mesh would not fit in the memory this machine has available."""
+
+
+def dense_peak_bytes(n: int) -> int:
+    """Peak memory of ``added_mass_operator`` for n panels, bytes: ~32 n^2 (its docstring)."""
+    return 32 * int(n) ** 2
+
+
+def check_dense_fits(mesh, available=None):
+    """Raise OperatorTooLarge, before anything is allocated, when the dense operator of ``mesh`` needs
+    more than ``available`` bytes (default: what the OS reports available, psutil; no check without
+    psutil). A failure, never a switch to another operator: results do not depend on the machine."""
+    if available is None:
+        try:
+            import psutil
+        except ImportError:
+            return
+        available = psutil.virtual_memory().available
+    need = dense_peak_bytes(mesh.n_cells)
+    if need > available:
+        raise OperatorTooLarge(
+            f"mesh {mesh.name!r}: the dense boundary-element operator of {mesh.n_cells} panels needs about "
+            f"{need / 1e9:.3g} GB at its peak (32 N^2 bytes), more than the {available / 1e9:.3g} GB "
+            "this machine has available")
+
+
 def added_mass_operator(mesh, *, check=True, **quad):
     """Assemble G, H; L = H^-1 G by one LU; S = 1/2 (A L + (A L)^T) (symmetrized, docs/bem.md §4);
     eigen-decomposition of S relative to A. Raises ValueError for a wrongly oriented surface
@@ -206,7 +233,9 @@ def added_mass_operator(mesh, *, check=True, **quad):
     Memory (8-byte doubles): 2 N^2 during assembly and the LU solve (G, H; the LU and L overwrite them),
     about 4 N^2 at the peak in the eigen-decomposition (S, its scaled copy, eigenvectors and LAPACK
     'evr' working copy; measured 2.02 N^2 traced inside eigh), so peak ~ 32 N^2 bytes
-    (N = 10,000: 3.2 GB); kept afterwards: S and Phi, 16 N^2 bytes."""
+    (N = 10,000: 3.2 GB); kept afterwards: S and Phi, 16 N^2 bytes. Raises OperatorTooLarge first
+    when that peak exceeds the memory available (``check_dense_fits``)."""
+    check_dense_fits(mesh)
     geom = panel_geometry(mesh)
     G, H = assemble_GH(mesh, geom=geom, **quad)
     h_rowsum = H.sum(axis=1)

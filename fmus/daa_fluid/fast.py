@@ -56,7 +56,22 @@ _DENSE_BASIS = 4000    # smooth_basis: dense LAPACK up to this many panels, ARPA
 _BASIS_GAP = 1e-6
 
 __all__ = ["FastGH", "ReducedOperator", "reduced_operator", "cached_reduced_operator", "smooth_basis",
-           "ritz_pairs"]
+           "ritz_pairs", "DENSE_MAX_PANELS", "choose_operator"]
+
+#: operator "auto": the dense operator (bem.py, all modes, the reference) up to this many panels, where
+#: its peak memory is 3.2 GB (32 N^2 bytes) and its eigen-decomposition minutes; the fast one beyond
+DENSE_MAX_PANELS = 10_000
+
+
+def choose_operator(operator: str, n_panels: int, dense_max: int = DENSE_MAX_PANELS) -> str:
+    """"dense" or "fast" for the fluid's ``operator`` choice ("auto" | "dense" | "fast") on a mesh of
+    ``n_panels``: "auto" is dense up to ``dense_max`` panels, fast beyond (a count, not the memory
+    this machine has, so that the choice, and the results, do not depend on the machine)."""
+    if operator == "auto":
+        return "dense" if n_panels <= dense_max else "fast"
+    if operator not in ("dense", "fast"):
+        raise ValueError(f"operator: expected 'auto', 'dense' or 'fast', got {operator!r}")
+    return operator
 
 
 def _fmm():

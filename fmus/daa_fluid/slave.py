@@ -23,6 +23,7 @@ _base = import_module(_pkg + ".slavebase")
 _params = import_module(_pkg + ".slave.params")
 _daa = import_module(_pkg + ".daa_fluid.daa")
 _fast = import_module(_pkg + ".daa_fluid.fast")
+_bem = import_module(_pkg + ".daa_fluid.bem")
 _incident = import_module(_pkg + ".wave.incident")
 IncidentWave = _incident.IncidentWave
 Param = _params.Param
@@ -64,10 +65,14 @@ class DAAFluidSlave(_base.UnitSlave):
         Param("gravity", 9.81, "m/s2", "gravity (hydrostatic pressure below the free surface)"),
         _params.flag("operator_cache", True, "reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
               "(default ~/.cache/undex-cosim/fmus/bem); false: always assemble"),
-        Param("operator", "dense", "", "fluid operator: dense (all modes, bem.py) | fast (FMM + the "
-              "fast_modes largest modes by Rayleigh-Ritz, fast.py; the rest at one mean eigenvalue under "
-              "daa1/daa2, at the plane-wave limit under the other orders, docs/bem.md 8)",
-              kind="String", choices=("dense", "fast")),
+        Param("operator", "auto", "", "fluid operator: dense (all modes, bem.py; peak memory 32 N^2 "
+              "bytes) | fast (FMM + the fast_modes largest modes by Rayleigh-Ritz, fast.py; the rest at "
+              "one mean eigenvalue under daa1/daa2, at the plane-wave limit under the other orders) | "
+              "auto (dense up to dense_max_panels, fast beyond); docs/bem.md 8",
+              kind="String", choices=("auto", "dense", "fast")),
+        Param("dense_max_panels", _fast.DENSE_MAX_PANELS, "", "operator = auto: the dense operator up to "
+              "this many panels (peak memory 32 N^2 bytes: 3.2 GB at 10,000), the fast one beyond",
+              kind="Integer", bounds="[0, inf)"),
         Param("fast_modes", 400, "", "modes kept by operator = fast (at most; fewer where the count would "
               "split a degenerate set); results converge to the dense operator's as it grows (the "
               "shipped cylinders' displacements to 1e-3 of peak at 800 of their 1,984 panels; no rule "
@@ -135,10 +140,24 @@ class DAAFluidSlave(_base.UnitSlave):
             p_vapour=self.param("p_vapour") if self.param("cavitation") else None,
             p_atm=self.param("p_atm"), gravity=self.param("gravity"), free_surface=fs,
             operator_cache=self._operator_cache())
-        if self.param("operator") == "fast" and self.param("order") != "pwa":
-            cache, kw = self._operator_cache(), dict(modes=int(self.param("fast_modes")))
+        choice, n = self.param("operator"), self.mesh.n_cells
+        dense_max = int(self.param("dense_max_panels"))
+        kind = _fast.choose_operator(choice, n, dense_max)
+        if kind == "fast" and self.param("order") != "pwa":
+            K = int(self.param("fast_modes"))
+            if choice == "auto":
+                warnings.warn(f"operator = 'auto': {n} panels, more than dense_max_panels = {dense_max}, get the "
+                              f"fast operator with its {K} largest modes (fast_modes), not the dense one: "
+                              "raise fast_modes until the results hold (docs/bem.md 8)", stacklevel=2)
+            cache, kw = self._operator_cache(), dict(modes=K)
             fluid.assemble(operator=_fast.reduced_operator(self.mesh, **kw) if cache is None
                            else _fast.cached_reduced_operator(self.mesh, cache, **kw))
+        else:
+            try:
+                fluid.assemble()
+            except _bem.OperatorTooLarge as exc:
+                raise ValueError(f"operator = {choice!r}: {exc}; use operator = 'fast' (fast_modes), "
+                                 "docs/bem.md 8") from None
         fluid.initialize(0.0 if self._t0 is None else self._t0)
         # diagnostics (contract 1.4): NaN for pwa, which assembles no boundary-element operator
         M = np.full((6, 6), np.nan)

@@ -5,6 +5,7 @@ N, the FMM precision study, and the Ritz-basis and complement studies against th
     python tests/benchmarks/bench_fast_fluid.py --sizes 2000 8000 32000 50000   # the long one (run once)
     python tests/benchmarks/bench_fast_fluid.py --study               # eps and K studies (dense refs)
     python tests/benchmarks/bench_fast_fluid.py --ritz cylinder 1000 --dense-products   # Ritz vs dense
+    python tests/benchmarks/bench_fast_fluid.py --local-complement    # a sparse complement, its best case
 
 Per size (sphere a = 1, K = min(--modes, N/4), basis m = 1.5 K, each size in its own process so that
 ru_maxrss is that size's peak), the default set-up's phases:
@@ -242,6 +243,48 @@ def ritz_study(which, Ks, oversamples, eps, daa=True, dense_products=False, orde
             print(line, flush=True)
 
 
+def local_complement_study(Ks=(400, 800), radii=(1.5, 3.0, 6.0, 12.0, 24.0)):
+    """The best a sparse (local) complement could do, on the shipped 1,984-panel cylinder: the kept K
+    dense eigenpairs exact, the complement's operator P_c^T S_R P_c with S_R the dense S's own entries
+    between panels closer than R (in units of the mean panel size h; P_c = I - Phi_K Phi_K^T A), against
+    the scalar lam_c complement (the exact complement mean). Printed: the daa2 scattered-pressure error
+    against the full dense operator (plane step wave + rigid ramp, 400 steps of 2 us, as --ritz), max
+    over panels and steps as a fraction of the dense peak, and the non-zeros a row of S_R keeps."""
+    import scipy.linalg as sla
+    from fmus.daa_fluid import bem
+    from fmus.geometry.generators import capped_cylinder
+    from fmus.wave.incident import IncidentWave
+    mesh = capped_cylinder(1.2, 0.1, 0.024, n_circ=32)
+    wave = IncidentWave.plane([1.0, 0, 0], [-0.7, 0, 0], 1e6, 1e-4, c=1500.0, rho=1000.0)
+    d = bem.added_mass_operator(mesh)
+    N, A, xc = mesh.n_cells, d.A, mesh.cell_centroids()
+    h = float(np.sqrt(A.mean()))
+    ref = _daa_run(mesh, d, "daa2", wave)
+    pk = np.abs(ref).max()
+    dist = np.linalg.norm(xc[:, None] - xc[None], axis=2)
+    w = 1.0 / np.sqrt(A)
+
+    def error(S):
+        S = 0.5 * (S + S.T)
+        lam, V = sla.eigh(S * w[:, None] * w[None, :])
+        if lam.min() <= 0:
+            return f"not positive (lam_min {lam.min():.1e} m)"
+        got = _daa_run(mesh, bem.BEMResult(A, None, lam, V * w[:, None], d.h_rowsum), "daa2", wave)
+        return f"{np.abs(got - ref).max() / pk:.2e}"
+
+    print(f"cylinder N {N}, h {h:.4f} m: daa2 p_s error vs dense, complement by ...", flush=True)
+    for K in Ks:
+        Phi, lam = d.Phi[:, -K:], d.lam[-K:]
+        AP = A[:, None] * Phi
+        Sk = AP @ (lam[:, None] * AP.T)                     # the kept modes' part of S
+        Pc = np.eye(N) - Phi @ AP.T
+        print(f"  K {K}: scalar lam_c {error(Sk + d.lam[:-K].mean() * (A[:, None] * Pc))}", flush=True)
+        for R in radii:
+            near = dist < R * h
+            print(f"  K {K}: S within R = {R:g} h ({near.sum(1).mean():.0f} a row): "
+                  f"{error(Sk + Pc.T @ np.where(near, d.S, 0.0) @ Pc)}", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2000, 8000])
@@ -263,6 +306,8 @@ def main():
     ap.add_argument("--dense-products", action="store_true",
                     help="--ritz: G V, H V and L by the dense matrices (same products up to eps, no FMM cost)")
     ap.add_argument("--orders", nargs="+", default=["daa2"], help="--ritz: DAA orders compared")
+    ap.add_argument("--local-complement", action="store_true",
+                    help="the best case of a sparse complement (local S entries) on the shipped cylinder")
     ap.add_argument("--one", type=str, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one:
@@ -270,6 +315,9 @@ def main():
         return
     if a.study:
         study()
+        return
+    if a.local_complement:
+        local_complement_study()
         return
     if a.ritz:
         if a.threads:

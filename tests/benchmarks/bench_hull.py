@@ -218,7 +218,7 @@ def fmu(k: float, steps: int, operator: str) -> None:
     spec = case_spec()
     text = CASE.read_text()
     if operator == "dense":
-        text = text.replace('operator = "fast", ', "")
+        text = text.replace('operator = "fast"', 'operator = "dense"')
     text = text.replace("end = 2.0e-3", f"end = {steps * spec['coupling']['dt']!r}")
     text = text.replace("every = 10\n", "every = 5\n")
     text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))

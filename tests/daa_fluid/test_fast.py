@@ -362,3 +362,32 @@ def test_worker_count_follows_the_process_core_budget(monkeypatch):
     assert fast.available_cores() == cores
     with pytest.raises(ValueError, match="workers"):
         fast.FastGH(sphere(1.0, 96, kind="quad"), eps=1e-3, workers=0)
+
+
+def test_auto_operator_is_dense_up_to_a_panel_count():
+    """operator = auto (the fluid's default): dense up to dense_max_panels, fast beyond; a count, so the
+    choice does not depend on the machine."""
+    n = fast.DENSE_MAX_PANELS
+    assert fast.choose_operator("auto", n) == "dense" and fast.choose_operator("auto", n + 1) == "fast"
+    assert fast.choose_operator("auto", 1984, 1000) == "fast"
+    assert fast.choose_operator("dense", 10 * n) == "dense" and fast.choose_operator("fast", 10) == "fast"
+    with pytest.raises(ValueError, match="operator.*'lazy'"):
+        fast.choose_operator("lazy", 10)
+
+
+def test_dense_operator_refused_before_it_allocates(monkeypatch):
+    """A dense operator whose peak (32 N^2 bytes) exceeds the memory available is refused with a
+    message naming the mesh, its panels and the memory, before G and H are assembled."""
+    import types
+
+    import psutil
+    m = sphere(1.0, 216, kind="quad")
+    need = bem.dense_peak_bytes(m.n_cells)
+    assert need == 32 * m.n_cells**2
+    bem.check_dense_fits(m, available=need)                     # exactly enough: accepted
+    with pytest.raises(bem.OperatorTooLarge, match=rf"{m.name}.*{m.n_cells} panels.*GB"):
+        bem.check_dense_fits(m, available=need - 1)
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: types.SimpleNamespace(available=need // 2))
+    monkeypatch.setattr(bem, "assemble_GH", lambda *a, **k: pytest.fail("assembled before the check"))
+    with pytest.raises(bem.OperatorTooLarge):
+        bem.added_mass_operator(m)

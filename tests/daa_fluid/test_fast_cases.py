@@ -142,3 +142,35 @@ def test_a_fluid_warning_reaches_the_summary(tmp_path, fmu_cache):
     assert summary["status"] == "completed", summary["message"]
     w = [x for x in summary["diagnostics"]["warnings"] if "plane-wave limit" in x]
     assert len(w) == 1 and w[0].startswith("fluid FMU") and "daa2d" in w[0], summary["diagnostics"]["warnings"]
+
+
+def test_auto_operator_beyond_its_panel_count_is_fast_and_says_so(tmp_path, fmu_cache):
+    """operator = auto (the default) on more panels than dense_max_panels: the fast operator, its modes
+    kept in the summary, and a warning naming the choice."""
+    case = load_case("paper_5_1_longitudinal", output_dir=tmp_path / "out")
+    case = case.replace({"output.plots": False, "output.snapshots": [], "time.end": 2e-5,
+                         "fluid.parameters.dense_max_panels": 1000})
+    summary = run_case(case, cache=fmu_cache, progress=False)
+    assert summary["status"] == "completed", summary["message"]
+    d = summary["diagnostics"]
+    assert 390 <= d["fluid"]["operator_modes"] <= 400, d["fluid"]
+    w = [x for x in d["warnings"] if "operator = 'auto'" in x]
+    assert len(w) == 1 and "1984 panels" in w[0] and "dense_max_panels = 1000" in w[0], d["warnings"]
+
+
+def test_dense_operator_too_large_for_the_machine_is_bad_input(tmp_path, fmu_cache, monkeypatch):
+    """operator = dense on a machine without the memory for it: exit-2 bad input (UnitInputError) whose
+    message names the fluid FMU, the parameter and the memory needed, not an out-of-memory kill."""
+    import types
+
+    import psutil
+
+    from orchestrator.fmu import UnitInputError
+    case = load_case("paper_5_1_longitudinal", output_dir=tmp_path / "out")
+    case = case.replace({"output.plots": False, "output.snapshots": [], "time.end": 2e-5,
+                         "fluid.parameters.operator": "dense", "fluid.parameters.operator_cache": False})
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: types.SimpleNamespace(available=10**8))
+    with pytest.raises(UnitInputError) as exc:
+        run_case(case, cache=fmu_cache, progress=False)
+    msg = str(exc.value)
+    assert "fluid" in msg and "operator = 'dense'" in msg and "1984 panels" in msg and "GB" in msg, msg
