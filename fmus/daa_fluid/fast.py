@@ -51,6 +51,7 @@ import scipy.sparse.linalg as spla
 from . import bem
 
 _DENSE_BASIS = 4000    # smooth_basis: dense LAPACK up to this many panels, ARPACK beyond
+_SLICE = 100           # smooth_basis beyond _DENSE_BASIS: eigenpairs per ARPACK slice (lowest_eigenpairs)
 #: relative spectral gap at which smooth_basis may cut its span (W is exact to round-off: its
 #: symmetry degeneracies agree to ~1e-13, discretization splittings are far above 1e-6)
 _BASIS_GAP = 1e-6
@@ -470,11 +471,60 @@ def smooth_basis(mesh, m):
     if N <= _DENSE_BASIS:       # LAPACK is faster than ARPACK with ~2m Lanczos vectors here
         mu, V = sla.eigh(W.toarray(), np.diag(A), subset_by_index=(0, k - 1))
     else:
-        mu, V = spla.eigsh(W.tocsc(), k=k, M=sp.diags(A).tocsc(), sigma=-1.0 / A.sum(), which="LM",
-                           v0=np.sqrt(A) / np.linalg.norm(np.sqrt(A)))
+        mu, V = lowest_eigenpairs(W, A, k)
+    return V[:, :cut_at_gap(mu, int(m), _BASIS_GAP)]
+
+
+def _gap_below_top(mu):
+    """A value between mu[j-1] and mu[j] (mu ascending), j the start of the top cluster of mu (the
+    largest values closer than _BASIS_GAP relative): below it no eigenvalue of the window is missing."""
+    j = mu.size - 1
+    while j > 0 and not abs(mu[j] - mu[j - 1]) > _BASIS_GAP * max(abs(mu[j]), abs(mu[j - 1])):
+        j -= 1
+    if j == 0:
+        raise ValueError(f"no spectral gap above {_BASIS_GAP:g} among {mu.size} eigenvalues")
+    return 0.5 * (mu[j - 1] + mu[j]), j
+
+
+def lowest_eigenpairs(W, A, k, per=None):
+    """The k lowest eigenpairs (or more, up to a slice's end) of W v = mu A v, W sparse symmetric
+    positive semi-definite, A (N,) > 0: ARPACK (scipy eigsh) in shift-invert mode, in slices of ``per``
+    pairs (default ``_SLICE``). The first slice is about a shift below the spectrum; each next one about
+    a shift above the last, whose window (the ``per`` eigenvalues nearest it, so every eigenvalue within
+    its radius) must reach below what is already found, else the shift moves down. From each slice the
+    eigenvalues between the previous cut and a gap below its top cluster are kept, so no eigenvalue is
+    missed or found twice, and none of a degenerate set is split. Returns mu ascending, V (N, n)
+    A-orthonormal (across slices to the solver's tolerance over the gap). The shifts do not change
+    what is found, only the cost: Lanczos with ncv = 2 k vectors costs ~N ncv^2 in its
+    orthogonalizations, and slices of ``per`` pairs ~N k per."""
+    per = _SLICE if per is None else int(per)
+    Wc, M = W.tocsc(), sp.diags(A).tocsc()
+    v0 = np.sqrt(A) / np.linalg.norm(np.sqrt(A))
+    sigma = -1.0 / A.sum()                       # below the spectrum (W is singular: the constants)
+    if k <= 1.25 * per:
+        mu, V = spla.eigsh(Wc, k=k, M=M, sigma=sigma, which="LM", v0=v0)
+        order = np.argsort(mu)
+        return mu[order], V[:, order]
+    mus, vecs, cut, n = [], [], -np.inf, 0
+    for _ in range(8 * (k // per + 2)):
+        mu, V = spla.eigsh(Wc, k=per, M=M, sigma=sigma, which="LM", v0=v0)
         order = np.argsort(mu)
         mu, V = mu[order], V[:, order]
-    return V[:, :cut_at_gap(mu, int(m), _BASIS_GAP)]
+        if mus and not sigma - np.abs(mu - sigma).max() < cut:   # a gap between slices: shift down
+            sigma = 0.5 * (sigma + cut)
+            continue
+        top, j = _gap_below_top(mu)
+        keep = (mu >= cut) & (mu < top)
+        mus.append(mu[keep])
+        vecs.append(V[:, keep])
+        n += int(keep.sum())
+        if n >= k:
+            mu = np.concatenate(mus)
+            order = np.argsort(mu)
+            return mu[order], np.hstack(vecs)[:, order]
+        spacing = (mu[j - 1] - mu[0]) / max(j - 1, 1)       # mean eigenvalue spacing of the slice
+        cut, sigma = top, top + 0.35 * per * spacing         # its window reaches ~0.15 per below cut
+    raise RuntimeError(f"lowest_eigenpairs: {n} of {k} eigenpairs after {8 * (k // per + 2)} slices")
 
 
 def ritz_pairs(op, V, K, GV=None, HV=None, gap=None):

@@ -391,3 +391,26 @@ def test_dense_operator_refused_before_it_allocates(monkeypatch):
     monkeypatch.setattr(bem, "assemble_GH", lambda *a, **k: pytest.fail("assembled before the check"))
     with pytest.raises(bem.OperatorTooLarge):
         bem.added_mass_operator(m)
+
+
+def test_sliced_arpack_basis_is_the_lapack_one(monkeypatch):
+    """smooth_basis beyond _DENSE_BASIS panels: ARPACK in slices (lowest_eigenpairs) gives the same
+    span and eigenvalues as dense LAPACK, with no eigenvalue missed or found twice across the slices,
+    and the same span as one ARPACK run. A 1,944-panel sphere, whose degenerate sets (2n + 1
+    harmonics) fall across the slices' edges; slices of 40 pairs for 151."""
+    m = sphere(1.0, 1944, kind="quad")
+    A = m.cell_areas()
+    ref = fast.smooth_basis(m, 150)                       # LAPACK (below _DENSE_BASIS)
+    monkeypatch.setattr(fast, "_DENSE_BASIS", 0)
+    spans = {}
+    for per in (40, 200):                                 # 5+ slices, and one ARPACK run
+        monkeypatch.setattr(fast, "_SLICE", per)
+        spans[per] = fast.smooth_basis(m, 150)
+    sa = np.sqrt(A)[:, None]
+    q0 = np.linalg.qr(sa * ref)[0]
+    for per, V in spans.items():
+        assert V.shape == ref.shape, per
+        G = V.T @ (A[:, None] * V)
+        assert np.abs(G - np.eye(V.shape[1])).max() < 1e-9, per                  # A-orthonormal
+        cos = np.linalg.svd(q0.T @ np.linalg.qr(sa * V)[0], compute_uv=False)
+        assert cos.min() > 1 - 1e-10, (per, cos.min())
