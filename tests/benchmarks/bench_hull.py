@@ -218,7 +218,7 @@ def fmu(k: float, steps: int, operator: str) -> None:
     spec = case_spec()
     text = CASE.read_text()
     if operator == "dense":
-        text = text.replace('operator = "fast"', 'operator = "dense"')
+        text = re.sub(r'operator = "fast"(, fast_modes = \d+)?', 'operator = "dense"', text)
     text = text.replace("end = 2.0e-3", f"end = {steps * spec['coupling']['dt']!r}")
     text = text.replace("every = 10\n", "every = 5\n")
     text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
@@ -321,7 +321,7 @@ PLANE_WAVE = ('parameters = { rho = 1026.0, c = 1500.0, P0 = 10.1e6, theta = 0.6
               'direction = [0.0, 0.0, 1.0], standoff = [0.0, 0.0, -3.5], t0 = 0.0 }\n')
 
 
-def run(k: float, operator: str, modes: int, end: float | None, fluid: str = "daa_fluid") -> None:
+def run(k: float, operator: str, modes: int | None, end: float | None, fluid: str = "daa_fluid") -> None:
     """The hull_demo case at element sizes x k through ``run_case`` (what ``undex run`` calls),
     with the wall time of every phase: build, contract check, each unit's instantiation and
     set-up, the interface maps' set-up, the time loop by part, recording, post-processing."""
@@ -345,7 +345,7 @@ def run(k: float, operator: str, modes: int, end: float | None, fluid: str = "da
     try:
         (tmp / "case.toml").write_text(text)
         print(f"\nK = {k:g}: hull_demo end to end, " + ("fluid plane_wave" if fluid == "plane_wave" else
-              f"operator {operator}" + (f" ({modes} modes)" if operator == "fast" else "")))
+              f"operator {operator}" + (f" ({modes or 'the case fast_modes'} modes)" if operator == "fast" else "")))
         with Phase("run_case (end to end)", k) as ph:
             case = load_case(tmp / "case.toml", output_dir=tmp / "out")
             summ = run_module.run_case(case, plots=True, progress=False)
@@ -366,7 +366,7 @@ def run(k: float, operator: str, modes: int, end: float | None, fluid: str = "da
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _scaled_case_text(k: float, operator: str, modes: int, end: float | None) -> str:
+def _scaled_case_text(k: float, operator: str, modes: int | None, end: float | None) -> str:
     """hull_demo's case text with both element sizes x k, the fluid's operator and fast_modes, and
     (if given) the end time ``end`` s without the snapshots."""
     text = CASE.read_text()
@@ -374,7 +374,9 @@ def _scaled_case_text(k: float, operator: str, modes: int, end: float | None) ->
     for role in ("structure", "fluid"):
         size = spec[role]["mesh"]["element_size"]
         text = text.replace(f"element_size = {size!r}", f"element_size = {size * k!r}", 1)
-    text = text.replace('operator = "fast"', f'operator = "{operator}", fast_modes = {modes}')
+    modes = spec["fluid"]["parameters"]["fast_modes"] if modes is None else modes
+    text = re.sub(r'operator = "fast"(, fast_modes = \d+)?', f'operator = "{operator}", fast_modes = {modes}',
+                  text)
     if end is not None:
         text = text.replace("end = 2.0e-3", f"end = {end!r}")
         text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("snapshots"))
@@ -533,7 +535,8 @@ def main(argv=None) -> int:
     ap.add_argument("--points", type=int, default=201_136, help="mdparse: points of the written one")
     ap.add_argument("--array-only", default="auto", choices=("auto", "true", "false"),
                     help="setup: the FMUs' config.array_only")
-    ap.add_argument("--fast-modes", type=int, default=100, help="run: fast_modes of operator fast")
+    ap.add_argument("--fast-modes", type=int, default=None,
+                    help="run: fast_modes of operator fast (default: the case's)")
     ap.add_argument("--modes", type=int, nargs="+", default=[400, 800, 1200],
                     help="convergence: the fast_modes compared with dense")
     ap.add_argument("--end", type=float, default=None, help="run: end time, s (default the case's)")
