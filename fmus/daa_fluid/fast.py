@@ -57,7 +57,7 @@ _SLICE = 100           # smooth_basis beyond _DENSE_BASIS: eigenpairs per ARPACK
 _BASIS_GAP = 1e-6
 
 __all__ = ["FastGH", "ReducedOperator", "reduced_operator", "cached_reduced_operator", "smooth_basis",
-           "ritz_pairs", "DENSE_MAX_PANELS", "choose_operator"]
+           "ritz_pairs", "lowest_eigenpairs", "DENSE_MAX_PANELS", "choose_operator"]
 
 #: operator "auto": the dense operator (bem.py, all modes, the reference) up to this many panels, where
 #: its peak memory is 3.2 GB (32 N^2 bytes) and its eigen-decomposition minutes; the fast one beyond
@@ -454,8 +454,8 @@ def smooth_basis(mesh, m):
     Laplacian of the panels sharing an edge, weight (edge length) / (centroid distance) [-], and A the
     panel areas [m2]; ascending mu [1/m2]. On a sphere these are the spherical harmonics n <= n_max, the
     eigenvectors of L_s as well; on other bodies their span contains L_s's smooth leading modes
-    (docs/bem.md §8). scipy's ARPACK in shift-invert mode about a small negative shift (W is singular:
-    the constants)."""
+    (docs/bem.md §8). LAPACK up to _DENSE_BASIS panels, beyond it scipy's ARPACK in shift-invert mode
+    in slices (``lowest_eigenpairs``)."""
     from ..geometry.checks import check_closed, edge_table
     check_closed(mesh)                  # MeshError naming the mesh: every edge between two panels
     edges, inverse, _, owner, _ = edge_table(mesh)
