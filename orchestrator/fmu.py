@@ -334,6 +334,38 @@ def release_pythonfmu_state(fmu) -> None:
     fn()
 
 
+def release_loaded_pythonfmu(model_identifier: str) -> int:
+    """``release_pythonfmu_state`` for every copy of the binary ``<model_identifier>.so`` that another
+    FMI host in this process has loaded itself (libcosim unpacks and loads FMUs on its own and keeps
+    their libraries loaded until exit, where pythonfmu 0.7's destructor then reads freed memory).
+    The copies are found by name in the process's memory map (Linux ``/proc/self/maps``; elsewhere
+    nothing is done). Call once that host has freed the FMU's instances. Returns how many copies
+    were released."""
+    maps = Path("/proc/self/maps")
+    if not maps.is_file():
+        return 0
+    suffix = f"/{model_identifier}.so"
+    paths = set()
+    for line in maps.read_text().splitlines():
+        parts = line.split(maxsplit=5)
+        if len(parts) == 6:
+            path = parts[5].removesuffix(" (deleted)")   # libcosim removes its unpacked copy
+            if path.endswith(suffix):
+                paths.add(path)
+    done = 0
+    for path in sorted(paths):
+        try:                          # already loaded: dlopen finds it by name, even if deleted
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        fn = getattr(lib, "finalizePythonInterpreter", None)
+        if fn is not None:
+            fn.argtypes, fn.restype = [], None
+            fn()
+            done += 1
+    return done
+
+
 class Unit:
     """One FMU instance in a role (``"structure"`` or ``"fluid"``).
 

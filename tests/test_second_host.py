@@ -27,7 +27,7 @@ from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
 
 from fmus.build import UNITS, build_fmu  # noqa: E402
 from fmus.geometry.generators import plate, sphere  # noqa: E402
-from orchestrator.fmu import Unit  # noqa: E402
+from orchestrator.fmu import Unit, release_loaded_pythonfmu  # noqa: E402
 
 DT_NS = 1000           # communication step, ns (libcosim counts time in integer nanoseconds)
 N_STEPS = 12
@@ -116,6 +116,8 @@ def run_libcosim(path, role, params, amp):
         rows.append(obs.last_real_values(idx, [int(v) for v in vrs]))
     status = ex.status()
     info.close()
+    del ex, slave, man, obs                # the instance is freed; libcosim may keep the library
+    release_loaded_pythonfmu(info.md.modelIdentifier)   # loaded, to a heap corruption at exit
     return np.array(rows), status
 
 
