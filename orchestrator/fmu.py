@@ -326,12 +326,17 @@ def release_pythonfmu_state(fmu) -> None:
     the unloading: call it before fmpy's ``freeLibrary``, which fmpy's ``freeInstance`` calls). Safe
     in a Python host: that state never finalizes an interpreter it did not start, and an instance
     still alive keeps its own reference (a later fmi2Instantiate creates a new state)."""
-    try:
-        fn = fmu.dll.finalizePythonInterpreter
-    except AttributeError:
-        return
+    _finalize_pythonfmu(getattr(fmu, "dll", None))
+
+
+def _finalize_pythonfmu(lib) -> bool:
+    """Call a loaded library's ``finalizePythonInterpreter`` if it has one (a pythonfmu binary)."""
+    fn = getattr(lib, "finalizePythonInterpreter", None)
+    if fn is None:
+        return False
     fn.argtypes, fn.restype = [], None
     fn()
+    return True
 
 
 def release_loaded_pythonfmu(model_identifier: str) -> int:
@@ -358,11 +363,7 @@ def release_loaded_pythonfmu(model_identifier: str) -> int:
             lib = ctypes.CDLL(path)
         except OSError:
             continue
-        fn = getattr(lib, "finalizePythonInterpreter", None)
-        if fn is not None:
-            fn.argtypes, fn.restype = [], None
-            fn()
-            done += 1
+        done += _finalize_pythonfmu(lib)
     return done
 
 

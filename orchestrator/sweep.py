@@ -391,7 +391,11 @@ def prepare_operators(members, paths, *, log=print) -> list[dict]:
         f = folder / f"bem-{bem.operator_key(mesh)}.npz"
         existed = f.is_file()
         tic = time.perf_counter()
-        bem.cached_added_mass_operator(mesh, folder)
+        try:
+            bem.cached_added_mass_operator(mesh, folder)
+        except bem.OperatorTooLarge as exc:      # bad input (exit 2), named, before any member runs
+            raise SweepError(f"member {m.name!r}: fluid.parameters.operator = {operator!r}: {exc}; "
+                             "use operator = 'fast' (fast_modes)") from None
         dt = time.perf_counter() - tic
         rec = {"fmu": str(fmu), "n_panels": int(mesh.n_cells), "file": str(f),
                "found": existed, "seconds": dt,
