@@ -179,9 +179,10 @@ class DAAFluid:
         self._cache = {}
         self._sampler = None
         self._order.setup()
-        if getattr(self._bem, "lam_c", None) is not None and not self._order.complement_lam_c:
+        reduced = getattr(self._bem, "lam_c", None) is not None or getattr(self._bem, "local", None) is not None
+        if reduced and not self._order.complement_lam_c:
             warnings.warn(f"order {self.order!r} keeps the reduced operator's complement at the plane-wave "
-                          "limit (only daa1, daa2 integrate it at lam_c; docs/bem.md §8)", stacklevel=2)
+                          "limit (only daa1, daa2 integrate it; docs/bem.md §8)", stacklevel=2)
         self._assembled = True
         return self
 

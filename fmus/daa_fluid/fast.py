@@ -49,6 +49,7 @@ import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from . import bem
+from .complement import PATCH, RADIUS, LocalInverse, local_inverse
 
 _DENSE_BASIS = 4000    # smooth_basis: dense LAPACK up to this many panels, ARPACK beyond
 _SLICE = 100           # smooth_basis beyond _DENSE_BASIS: eigenpairs per ARPACK slice (lowest_eigenpairs)
@@ -393,23 +394,44 @@ class FastGH:
 class ReducedOperator:
     """K-mode added-mass operator for daa.py (module docstring): ``A`` (N,) m2, ``lam`` (K,) m ascending,
     ``Phi`` (N, K) A-orthonormal (S Phi = A Phi diag(lam) for the K largest lam), ``h_rowsum`` (N,);
-    ``lam_c`` the complement's mean eigenvalue [m] (``complement_eigenvalue``) or None (complement at the
+    the complement (the N - K modes not kept): ``local`` a ``complement.LocalInverse`` (T ~ S^-1, the
+    default), else ``lam_c`` their mean eigenvalue [m] (``complement_eigenvalue``), else neither (the
     plane-wave limit); ``info``: dict of the set-up (K, eps, FMM calls, seconds, near pairs)."""
 
-    def __init__(self, A, lam, Phi, h_rowsum, lam_c=None, info=None):
+    def __init__(self, A, lam, Phi, h_rowsum, lam_c=None, info=None, local=None):
         self.A, self.lam, self.Phi, self.h_rowsum = A, lam, Phi, h_rowsum
         lam_c = None if lam_c is None or not np.isfinite(lam_c) else float(lam_c)
         self.lam_c = lam_c
+        self.local = local
         self.info = dict(info or {})
 
     @property
     def nbytes(self):
-        return self.A.nbytes + self.lam.nbytes + self.Phi.nbytes + self.h_rowsum.nbytes
+        return (self.A.nbytes + self.lam.nbytes + self.Phi.nbytes + self.h_rowsum.nbytes
+                + (0 if self.local is None else self.local.nbytes))
 
     @property
     def lam_c_array(self):
         """lam_c as a 0-d float array (NaN for None), for the cache file."""
         return np.array(np.nan if self.lam_c is None else self.lam_c)
+
+    @property
+    def local_arrays(self):
+        """The local inverse as one float array for the cache file: [nnz, N + 1, mu_min, data,
+        indices, indptr] (empty without one)."""
+        if self.local is None:
+            return np.zeros(0)
+        data, indices, indptr, mu = self.local.arrays()
+        return np.concatenate([[data.size, indptr.size, mu[0]], data, indices, indptr]).astype(float)
+
+    @staticmethod
+    def local_from_array(A, z):
+        if z.size == 0:
+            return None
+        nnz, nptr = int(z[0]), int(z[1])
+        data, rest = z[3:3 + nnz], z[3 + nnz:]
+        return LocalInverse.from_arrays(A, data, rest[:nnz].astype(np.int32), rest[nnz:nnz + nptr].astype(np.int32),
+                                        z[2:3])
 
     @property
     def S(self):
@@ -527,14 +549,14 @@ def lowest_eigenpairs(W, A, k, per=None):
     raise RuntimeError(f"lowest_eigenpairs: {n} of {k} eigenpairs after {8 * (k // per + 2)} slices")
 
 
-def ritz_pairs(op, V, K, GV=None, HV=None, gap=None):
+def ritz_pairs(op, V, K, GV=None, HV=None, gap=None, coefficients=False):
     """The K largest Ritz pairs of L_s = A^-1 S on span(V) (V (N, m), m >= K), from the block products
     G V and H V only (no solves; ``GV``, ``HV`` if already computed): L V ~ V X with X the Galerkin
     solution of (V^T A H V) X = V^T A G V (exact when span(V) is invariant under L), then
     V^T S V = sym(V^T A V X) and the symmetric pencil (V^T S V, V^T A V). Returns lam (K',) m ascending
     and Phi (N, K'), Phi^T A Phi = I, K' <= K the largest count ending at a relative gap of the Ritz
     values above ``gap`` (default 10 x the FMM precision reached, ``FastGH.precision``, which splits exact degeneracies by about it):
-    never a cut inside a degenerate set (``cut_at_gap``)."""
+    never a cut inside a degenerate set (``cut_at_gap``); with ``coefficients`` also Y (m, K'), Phi = V Y."""
     A = op.A
     AV = A[:, None] * V
     Mv = V.T @ AV
@@ -545,21 +567,57 @@ def ritz_pairs(op, V, K, GV=None, HV=None, gap=None):
     Sv = Mv @ X
     lam, Y = sla.eigh(0.5 * (Sv + Sv.T), Mv)
     K = cut_at_gap(lam[::-1], K, 10.0 * op.precision if gap is None else gap)
-    return lam[-K:], V @ Y[:, -K:]
+    Y = Y[:, -K:]
+    return (lam[-K:], V @ Y, Y) if coefficients else (lam[-K:], V @ Y)
 
 
-def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5, complement="lam_c",
-                     probes=4, tol=None, check=True, workers=None, **quad):
+def enriched_ritz_pairs(op, V, K, enrich=0.5):
+    """``ritz_pairs`` on span(V) widened by the residuals of its ``ceil(enrich K)`` largest Ritz pairs
+    (one Davidson step): r_i = G phi_i - lam_i H phi_i = H (L phi_i - lam_i phi_i), free from G V and
+    H V, A-orthogonalized against V; their products G W, H W cost 2 ceil(enrich K) FMM densities more.
+    V (N, m) A-orthonormal (``smooth_basis``). Returns lam, Phi as ``ritz_pairs`` and the count of
+    residuals added. On the shipped
+    cylinder (m = 600, K = 400) it brings the Ritz vectors near the cut to the accuracy of the exact
+    eigenvectors for the daa2 pressures with the local complement (docs/bem.md §8)."""
+    GV, HV = op.G_block(V), op.H_block(V)
+    lam, Phi, Y = ritz_pairs(op, V, K, GV, HV, coefficients=True)
+    k = min(lam.size, int(np.ceil(enrich * K)))
+    if k <= 0:
+        return lam, Phi, 0
+    Yk, lk = Y[:, -k:], lam[-k:]
+    W = GV @ Yk - (HV @ Yk) * lk[None, :]
+    A = op.A
+    for _ in range(2):                                    # A-orthogonal to span(V), twice for round-off
+        W -= V @ (V.T @ (A[:, None] * W))
+    sa = np.sqrt(A)
+    Q, _ = np.linalg.qr(sa[:, None] * W)
+    W = Q / sa[:, None]
+    del Q
+    GU = np.concatenate([GV, op.G_block(W)], axis=1)
+    del GV
+    HU = np.concatenate([HV, op.H_block(W)], axis=1)
+    del HV
+    lam, Phi = ritz_pairs(op, np.concatenate([V, W], axis=1), K, GU, HU)
+    return lam, Phi, k
+
+
+def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5, enrich=0.5,
+                     complement="local", probes=4, tol=None, check=True, workers=None, radius=None,
+                     patch=None, **quad):
     """The ``modes`` largest eigenpairs of L_s = A^-1 S, S = 1/2 (A L + L^T A) (module docstring), or
     as many fewer as end the kept set at a spectral gap (``cut_at_gap``; ``info["modes"]``).
 
     method "ritz" (default): Rayleigh-Ritz on the ``ceil(oversample * modes)`` smoothest panel functions
-    (``smooth_basis``), from block FMM products G V, H V (``ritz_pairs``; 2 m FMM densities, no solves);
+    (``smooth_basis``), from block FMM products G V, H V (``ritz_pairs``; 2 m FMM densities, no solves),
+    widened by the residuals of the ``ceil(enrich * modes)`` largest Ritz pairs (``enriched_ritz_pairs``;
+    2 ceil(enrich * modes) densities more; enrich = 0: none);
     "lanczos": ARPACK on the fast mat-vecs (two GMRES solves per mat-vec, ~36 FMM calls per mode; the
     reference, exact to ~eps; single-vector Lanczos may miss a copy of an exactly degenerate eigenvalue). eps: FMM precision, default 1e-3 (ritz: the same eigenvalue and DAA errors
-    as at 1e-5 on the shipped cylinder, its own error dominating) or 1e-6 (lanczos). complement "lam_c" (default): the modes not kept follow the order at
-    their mean eigenvalue (``complement_eigenvalue``, ``probes`` L solves); "pwa": at the plane-wave
-    limit. tol: eigsh's relative tolerance for "lanczos" (default 100 eps). workers: processes for the
+    as at 1e-5 on the shipped cylinder, its own error dominating) or 1e-6 (lanczos). complement "local"
+    (default): the modes not kept follow the order under the sparse local inverse T ~ S^-1
+    (``complement.local_inverse``, support ``radius`` and patches ``patch`` panel sizes, defaults
+    complement.RADIUS, PATCH); "lam_c": at their mean eigenvalue (``complement_eigenvalue``,
+    ``probes`` L solves); "pwa": at the plane-wave limit. tol: eigsh's relative tolerance for "lanczos" (default 100 eps). workers: processes for the
     block products (``FastGH``; the result does not depend on it). Raises
     ValueError for a wrongly oriented or open surface (sum_j H_ij far from 4 pi, as
     bem.added_mass_operator), modes outside 1..N-2, an unknown method or oversample < 1.
@@ -567,20 +625,24 @@ def reduced_operator(mesh, *, modes=200, eps=None, method="ritz", oversample=1.5
     t0 = time.perf_counter()
     if method not in ("ritz", "lanczos"):
         raise ValueError(f"method: expected 'ritz' or 'lanczos', got {method!r}")
-    if complement not in ("lam_c", "pwa"):
-        raise ValueError(f"complement: expected 'lam_c' or 'pwa', got {complement!r}")
+    if complement not in ("local", "lam_c", "pwa"):
+        raise ValueError(f"complement: expected 'local', 'lam_c' or 'pwa', got {complement!r}")
     eps = (1e-3 if method == "ritz" else 1e-6) if eps is None else eps
     if not oversample >= 1:
         raise ValueError(f"oversample: expected >= 1 (basis size / modes), got {oversample!r}")
+    if not 0 <= enrich <= 1:
+        raise ValueError(f"enrich: expected 0 <= enrich <= 1 (residuals / modes), got {enrich!r}")
     op = FastGH(mesh, eps=eps, workers=workers, **quad)
     try:
         return _reduce(op, mesh, t0, K=int(modes), eps=eps, method=method, oversample=oversample,
-                       complement=complement, probes=probes, tol=tol, check=check)
+                       enrich=float(enrich), complement=complement, probes=probes, tol=tol, check=check,
+                       radius=RADIUS if radius is None else float(radius),
+                       patch=PATCH if patch is None else float(patch))
     finally:
         op.close()
 
 
-def _reduce(op, mesh, t0, *, K, eps, method, oversample, complement, probes, tol, check):
+def _reduce(op, mesh, t0, *, K, eps, method, oversample, enrich, complement, probes, tol, check, radius, patch):
     N = op.N
     if not 1 <= K <= N - 2:
         raise ValueError(f"modes (fluid parameter fast_modes): expected 1 <= modes <= N - 2 = {N - 2} for mesh {mesh.name!r}, got {K!r}")
@@ -596,11 +658,11 @@ def _reduce(op, mesh, t0, *, K, eps, method, oversample, complement, probes, tol
         basis = V.shape[1]
         phases["basis"] = time.perf_counter() - t1
         t1 = time.perf_counter()
-        lam, Phi = ritz_pairs(op, V, K)
+        lam, Phi, residuals = enriched_ritz_pairs(op, V, K, enrich)
         del V
         phases["ritz"] = time.perf_counter() - t1
     else:
-        basis = None
+        basis = residuals = None
         sa, isa = np.sqrt(A), 1.0 / np.sqrt(A)
 
         def sym(v):                                       # A^-1/2 S A^-1/2 v
@@ -617,23 +679,31 @@ def _reduce(op, mesh, t0, *, K, eps, method, oversample, complement, probes, tol
         phases["eigsh"] = time.perf_counter() - t1
     if check:
         bem.check_eigenvalues(mesh, lam)
-    lam_c = None
+    lam_c = local = None
+    t1 = time.perf_counter()
     if complement == "lam_c":
-        t1 = time.perf_counter()
         lam_c = complement_eigenvalue(op.L, A, Phi, probes=probes)
         phases["complement"] = time.perf_counter() - t1
-    info = {"modes": int(lam.size), "modes_asked": K, "basis": basis, "lam_c": lam_c, "eps": eps, "method": method, "fmm_calls": op.n_fmm, "fmm_densities": op.n_densities,
-            "near_pairs": op.n_near, "seconds": time.perf_counter() - t0, "seconds_by_phase": phases}
-    return ReducedOperator(A, lam, Phi, h_rowsum, lam_c, info)
+    elif complement == "local":
+        local = local_inverse(op, radius=radius, patch=patch)
+        phases["complement"] = time.perf_counter() - t1
+    info = {"modes": int(lam.size), "modes_asked": K, "basis": basis, "residuals": residuals, "lam_c": lam_c, "eps": eps, "method": method, "fmm_calls": op.n_fmm, "fmm_densities": op.n_densities,
+            "near_pairs": op.n_near, "seconds": time.perf_counter() - t0, "seconds_by_phase": phases,
+            "complement": complement}
+    if local is not None:
+        info["local"] = {"radius": radius, "patch": patch, "nnz_per_row": local.T.nnz / A.size,
+                         "mu_min": local.mu_min, "mu_max": local.mu_max}
+    return ReducedOperator(A, lam, Phi, h_rowsum, lam_c, info, local=local)
 
 
-_ARRAYS = ("A", "lam", "Phi", "h_rowsum", "lam_c_array")
+_ARRAYS = ("A", "lam", "Phi", "h_rowsum", "lam_c_array", "local_arrays")
 
 
 def operator_key(mesh, **params) -> str:
     """Digest of the mesh, the parameters and the sources of bem.py and this module."""
     h = hashlib.sha256(Path(bem.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
+    h.update(Path(local_inverse.__code__.co_filename).read_bytes())
     h.update(np.ascontiguousarray(mesh.points, dtype=np.float64).tobytes())
     h.update(np.ascontiguousarray(mesh.cells, dtype=np.int64).tobytes())
     h.update(json.dumps(params, sort_keys=True, default=str).encode())
@@ -646,7 +716,8 @@ def cached_reduced_operator(mesh, folder, **params):
     n = mesh.n_cells
 
     def load(arrs):
-        r = ReducedOperator(*arrs[:4], lam_c=float(arrs[4]), info={"cached": str(path)})
+        r = ReducedOperator(*arrs[:4], lam_c=float(arrs[4]), info={"cached": str(path)},
+                            local=ReducedOperator.local_from_array(arrs[0], arrs[5]))
         return r if r.Phi.shape[0] == n and r.Phi.shape[1] == r.lam.size else None
 
     key = operator_key(mesh, **{k: v for k, v in params.items() if k != "workers"})   # same result

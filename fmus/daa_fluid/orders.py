@@ -26,6 +26,7 @@ from ..wave.pwa import radiation_pressure
 __all__ = ["ORDERS", "ALIASES", "order_class"]
 
 _BETA = 1.0
+_RK4_STEP = 0.5        # local complement: RK4 steps with |eigenvalue| * step <= this (error ~ 3e-4 a step)
 _THIN = 0.3            # largest fraction of panels off the common curvature for the thin B-flow form
 _SHARED = weakref.WeakKeyDictionary()   # BEM operator -> cdaa2 set-up (CDAA2.setup)
 
@@ -61,7 +62,7 @@ class Order:
     integrates = True            # has a state advanced by ``advance``
     needs_rate = False           # ``scattered`` takes du_s/dt
     matvecs = 2                  # dense N x N mat-vecs per sub-step (docs/daa.md §4.5)
-    complement_lam_c = False     # integrates a reduced operator's complement at its lam_c (daa1, daa2)
+    complement_lam_c = False     # integrates a reduced operator's complement (lam_c or local; daa1, daa2)
 
     def __init__(self, fluid):
         self.f = fluid
@@ -110,7 +111,9 @@ class _PsiOrder(Order):
         st["yd"] = np.zeros(k)                              # its rate
         st["pending"] = 0.0
         st["chi"] = np.zeros(m)                             # physical psi
-        if self.complement_lam_c and _lam_c(self.f) is not None:   # complement at one lam_c (fast.py)
+        if self.complement_lam_c and _local(self.f) is not None:   # complement by the local inverse
+            st["xl"], st["xdl"] = np.zeros(m), np.zeros(m)  # all modes under M = T A, physical
+        elif self.complement_lam_c and _lam_c(self.f) is not None:   # complement at one lam_c (fast.py)
             st["yc"], st["ydc"] = np.zeros(k), np.zeros(k)  # the kept modes' part of it (subtracted)
             st["xc"], st["xdc"] = np.zeros(m), np.zeros(m)  # all modes at lam_c, physical
 
@@ -127,6 +130,14 @@ class _PsiOrder(Order):
         st = f._state
         uh = f._project("u", um)
         self._integrate(("y", "yd"), f._lam, "modes", h, uh)
+        loc = _local(f) if self.complement_lam_c else None
+        if loc is not None:
+            n = f._coeff(("rk4", self.name), h, lambda: max(1, math.ceil(self.rate * f.c * loc.mu_max * h / _RK4_STEP)))
+            for j in range(um.shape[0]):
+                self._integrate_local(loc, h / n, n, f.rho * f.c * um[j])
+            x = st["xl"]
+            st["chi"] = f._physical("chi", st["y"] - f._project("xl", x[None])[0]) + x
+            return
         lc = _lam_c(f)
         if lc is None:
             st["chi"] = f._physical("chi", st["y"])
@@ -140,6 +151,13 @@ class _PsiOrder(Order):
         return f.rho * f.c * us + f._state["chi"]
 
 
+def _local(f):
+    """The reduced operator's local inverse (complement.LocalInverse), or None: the modes it does not
+    keep then follow the same order under M = T A in place of L^-1, as the complement part
+    x - Phi Phi^T A x of an all-mode physical state x (docs/bem.md §8), by RK4 (``_RK4_STEP``)."""
+    return getattr(f._bem, "local", None)
+
+
 def _lam_c(f):
     """The reduced operator's complement eigenvalue lam_c [m] (fast.py), None for a full operator: the
     modes it does not keep then follow the same order with lam_c, as all-mode physical state at lam_c
@@ -151,6 +169,19 @@ class DAA1(_PsiOrder):
     """L psi' + c psi = -rho c^2 u_s (docs/daa.md §2.3, §4.3)."""
     name = "daa1"
     complement_lam_c = True
+    rate = 1.0                   # largest |eigenvalue| of the local complement's system / (c mu_max)
+
+    def _integrate_local(self, loc, k, n, ru):
+        """n RK4 steps k of x' = -c M (x + rho c u^), ru = rho c u^ (Pa)."""
+        st, c = self.f._state, self.f.c
+        x = st["xl"]
+        for _ in range(n):
+            a1 = -c * loc.M(x + ru)
+            a2 = -c * loc.M(x + 0.5 * k * a1 + ru)
+            a3 = -c * loc.M(x + 0.5 * k * a2 + ru)
+            a4 = -c * loc.M(x + k * a3 + ru)
+            x = x + (k / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+        st["xl"] = x
 
     def _integrate(self, keys, lam, tag, h, U):
         """lam psi' + c psi = -rho c^2 u^ with u^ constant per sub-step: psi <- E psi - (1 - E) rho c u^."""
@@ -173,6 +204,26 @@ class DAA2(_PsiOrder):
     """The seed paper's eq. 20 (docs/daa.md §2.4): psi'' + c L^-1 psi' + c^2 L^-2 psi = -rho c^3 L^-2 u_s."""
     name = "daa2"
     complement_lam_c = True
+    rate = 1.0                   # |c mu (-1/2 +- i sqrt(3)/2)| / (c mu_max)
+
+    def _integrate_local(self, loc, k, n, ru):
+        """n RK4 steps k of x'' = -M (c x' + c^2 M (x + rho c u^)), ru = rho c u^ (Pa)."""
+        st, c = self.f._state, self.f.c
+        x, xd = st["xl"], st["xdl"]
+
+        def acc(p, dp):
+            return -loc.M(c * dp + (c * c) * loc.M(p + ru))
+        for _ in range(n):
+            a1 = acc(x, xd)
+            d2 = xd + 0.5 * k * a1
+            a2 = acc(x + 0.5 * k * xd, d2)
+            d3 = xd + 0.5 * k * a2
+            a3 = acc(x + 0.5 * k * d2, d3)
+            d4 = xd + k * a3
+            a4 = acc(x + k * d3, d4)
+            x = x + (k / 6.0) * (xd + 2.0 * (d2 + d3) + d4)
+            xd = xd + (k / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+        st["xl"], st["xdl"] = x, xd
 
     def _integrate(self, keys, lam, tag, h, U):
         """Modal oscillators psi'' + c/lam psi' + c^2/lam^2 psi = -rho c^3/lam^2 u^, exact for u^ constant

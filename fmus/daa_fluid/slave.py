@@ -66,9 +66,9 @@ class DAAFluidSlave(_base.UnitSlave):
         _params.flag("operator_cache", True, "reuse this mesh's BEM assembly from $UNDEX_CACHE/bem "
               "(default ~/.cache/undex-cosim/fmus/bem); false: always assemble"),
         Param("operator", "auto", "", "fluid operator: dense (all modes, bem.py; peak memory 32 N^2 "
-              "bytes) | fast (FMM + the fast_modes largest modes by Rayleigh-Ritz, fast.py; the rest at "
-              "one mean eigenvalue under daa1/daa2, at the plane-wave limit under the other orders) | "
-              "auto (dense up to dense_max_panels, fast beyond); docs/bem.md 8",
+              "bytes) | fast (FMM + the fast_modes largest modes by Rayleigh-Ritz, fast.py; the rest by "
+              "the complement parameter under daa1/daa2, at the plane-wave limit under the other "
+              "orders) | auto (dense up to dense_max_panels, fast beyond); docs/bem.md 8",
               kind="String", choices=("auto", "dense", "fast")),
         Param("dense_max_panels", _fast.DENSE_MAX_PANELS, "", "operator = auto: the dense operator up to "
               "this many panels (peak memory 32 N^2 bytes: 3.2 GB at 10,000), the fast one beyond",
@@ -78,6 +78,10 @@ class DAAFluidSlave(_base.UnitSlave):
               "shipped cylinders' displacements to 1e-3 of peak at 800 of their 1,984 panels; no rule "
               "predicts the count for another body or load: raise it until the results hold), "
               "docs/bem.md 8", kind="Integer"),
+        Param("complement", "local", "", "operator = fast, daa1/daa2: the modes not kept follow the "
+              "order under a sparse local inverse of the operator (local, complement.py) | at their mean "
+              "eigenvalue (lam_c) | at the plane-wave limit (pwa); docs/bem.md 8",
+              kind="String", choices=("local", "lam_c", "pwa")),
     )
 
     def _wave(self, rho, c):
@@ -149,7 +153,7 @@ class DAAFluidSlave(_base.UnitSlave):
                 warnings.warn(f"operator = 'auto': {n} panels, more than dense_max_panels = {dense_max}, get the "
                               f"fast operator with its {K} largest modes (fast_modes), not the dense one: "
                               "raise fast_modes until the results hold (docs/bem.md 8)", stacklevel=2)
-            cache, kw = self._operator_cache(), dict(modes=K)
+            cache, kw = self._operator_cache(), dict(modes=K, complement=self.param("complement"))
             fluid.assemble(operator=_fast.reduced_operator(self.mesh, **kw) if cache is None
                            else _fast.cached_reduced_operator(self.mesh, cache, **kw))
         else:

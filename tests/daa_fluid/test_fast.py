@@ -18,7 +18,9 @@ from fmus.wave.incident import IncidentWave
 from fmus.geometry.generators import sphere
 
 EPS = 1e-5
-TOL_DEFAULT = {"daa1": 0.085, "daa2": 0.21}     # measured 0.070, 0.171 (x 1.2)
+TOL_DEFAULT = {"daa1": 1.3e-3, "daa2": 1.8e-3}   # local complement: measured 1.07e-3, 1.52e-3 (x 1.2);
+                                                 # 9.7e-4, 1.31e-3 with patch 8, radius 6 (complement.py)
+TOL_LAM_C = {"daa1": 0.085, "daa2": 0.21}        # lam_c complement: measured 0.069, 0.170 (x 1.2)
 K = 16                     # sphere groups n = 0..3 (1 + 3 + 5 + 7 modes)
 
 
@@ -113,8 +115,11 @@ def test_ritz_spectrum_and_added_masses_match_dense(small_sphere, ritz):
     A-orthonormal, and the translation added masses within 1e-3 of the dense ones (n = 1 kept)."""
     m, _, _, dense, _ = small_sphere
     lam_d = dense.lam[-K:]
-    # the basis: the 1.5 K = 24 smoothest functions, or fewer to end at a gap of their spectrum
-    assert ritz.info["method"] == "ritz" and ritz.info["fmm_densities"] == 2 * ritz.info["basis"] <= 2 * 24
+    # the basis: the 1.5 K = 24 smoothest functions, or fewer to end at a gap of their spectrum, and
+    # the residuals of the K / 2 = 8 largest Ritz pairs
+    inf = ritz.info
+    assert inf["method"] == "ritz" and inf["residuals"] == K // 2 and inf["basis"] <= 24
+    assert inf["fmm_densities"] == 2 * (inf["basis"] + inf["residuals"])
     assert ritz.lam.size == ritz.info["modes"] == K
     assert np.abs(ritz.lam - lam_d).max() < 1e-3 * lam_d.max()
     law = np.concatenate([np.full(2 * n + 1, 1.0 / (n + 1)) for n in range(4)])[::-1]
@@ -129,9 +134,11 @@ def test_ritz_spectrum_and_added_masses_match_dense(small_sphere, ritz):
 def test_complement_eigenvalue_estimate(small_sphere, ritz):
     """lam_c (Hutchinson, 4 probes) is the mean of the 200 complement eigenvalues of the dense operator to
     5 % (its relative standard error ~ spread sqrt(2 / (4 * 200)) ~ 2.5 %; measured 1.6 %)."""
-    dense = small_sphere[3]
+    m, dense = small_sphere[0], small_sphere[3]
     exact = dense.lam[:-K].mean()
-    assert ritz.lam_c is not None and abs(ritz.lam_c / exact - 1) < 0.05
+    lam_c = fast.complement_eigenvalue(fast.FastGH(m, eps=EPS).L, ritz.A, ritz.Phi)
+    assert ritz.lam_c is None and ritz.local is not None           # the default complement is local
+    assert abs(lam_c / exact - 1) < 0.05
 
 
 def _response(m, op, order, nst=150, dt=2e-6):
@@ -166,18 +173,23 @@ def test_lam_c_complement_is_the_scalar_lambda_operator(small_sphere, order):
 
 @pytest.mark.parametrize("order", ["daa1", "daa2"])
 def test_default_fast_operator_against_dense(small_sphere, ritz, order):
-    """The default fast operator (ritz + lam_c complement) against the full dense operator, peak-
-    normalised, a sharp front plus a rigid ramp on 216 panels with K = 16 (the complement is 93 % of the
-    modes): within TOL_DEFAULT[order], the measured error x 1.2 (docs/bem.md §8 has it vs K on the shipped
-    cylinder and the spheres). Also reports the plane-wave complement's error."""
+    """The default fast operator (enriched ritz + local complement) against the full dense operator,
+    peak-normalised, a sharp front plus a rigid ramp on 216 panels with K = 16 (the complement is 93 %
+    of the modes): within TOL_DEFAULT[order], the measured error x 1.2 (docs/bem.md §8 has it vs K on
+    the shipped cylinder); the lam_c complement on the same pairs within TOL_LAM_C (60-130 times more);
+    the plane-wave complement's error reported."""
     m, _, _, dense, _ = small_sphere
     full = _response(m, dense, order)
     pk = np.abs(full).max()
-    e_c = np.abs(_response(m, ritz, order) - full).max() / pk
+    e_l = np.abs(_response(m, ritz, order) - full).max() / pk
+    lam_c = fast.complement_eigenvalue(fast.FastGH(m, eps=EPS).L, ritz.A, ritz.Phi)
+    e_c = np.abs(_response(m, fast.ReducedOperator(ritz.A, ritz.lam, ritz.Phi, ritz.h_rowsum, lam_c), order)
+                 - full).max() / pk
     pwa = fast.ReducedOperator(ritz.A, ritz.lam, ritz.Phi, ritz.h_rowsum)
     e_p = np.abs(_response(m, pwa, order) - full).max() / pk
-    print(f"{order} vs dense: lam_c {e_c:.3e}, pwa {e_p:.3e}")
-    assert e_c < TOL_DEFAULT[order]
+    print(f"{order} vs dense: local {e_l:.3e}, lam_c {e_c:.3e}, pwa {e_p:.3e}")
+    assert e_l < TOL_DEFAULT[order]
+    assert e_c < TOL_LAM_C[order]
 
 
 def test_bad_input_named():
