@@ -58,7 +58,8 @@ class LocalInverse:
                              f"eigenvalue {self.mu_min:.3g} 1/m): use complement = 'lam_c'")
 
     def M(self, v):
-        """M v = T (A v) [1/m * v]: the complement's stand-in for L^-1 (one CSR product)."""
+        """M v = T (A v) [1/m * v]: the complement's stand-in for L^-1 (one CSR product; v (N,) or
+        (N, k))."""
         return self._TA @ v
 
     @property

@@ -6,16 +6,18 @@ N, the FMM precision study, and the Ritz-basis and complement studies against th
     python tests/benchmarks/bench_fast_fluid.py --study               # eps and K studies (dense refs)
     python tests/benchmarks/bench_fast_fluid.py --ritz cylinder 1000 --dense-products   # Ritz vs dense
     python tests/benchmarks/bench_fast_fluid.py --local-complement    # a sparse complement, its best case
+    python tests/benchmarks/bench_fast_fluid.py --local-inverse       # the local-inverse complement
 
 Per size (sphere a = 1, K = min(--modes, N/4), basis m = 1.5 K, each size in its own process so that
 ru_maxrss is that size's peak), the default set-up's phases:
   near      FastGH set-up: the near-field quadrature (bem.near_field) + sparse matrices;
   basis     smooth_basis (the m lowest Laplace-Beltrami modes: LAPACK up to 4,000 panels, ARPACK beyond);
   products  G V and H V by block FMM (2 m densities); above --full-max panels 16 densities (8 calls) of
-            each is timed and scaled to m (printed "est.");
-  ritz      the K x K... m x m Rayleigh-Ritz (0 where the products are estimated);
-  lam_c     the complement eigenvalue: 4 L solves (one timed);
-  step      one daa2 (with the lam_c complement) / daa2d communication step on an N x K basis (a random
+            each is timed and scaled to m + K/2 (printed "est.");
+            plus the residuals of the K/2 largest Ritz pairs (fast.enriched_ritz_pairs), and both
+            Rayleigh-Ritz solves (where run in full);
+  local     the complement's local inverse (complement.local_inverse, the defaults) and one M v;
+  step      one daa2 (with the local complement) / daa2d communication step on an N x K basis (a random
             A-orthonormal Phi: the step's cost does not depend on the values), median of 20 after 5
             warm-up steps, moving wall;
   rss       peak resident set (ru_maxrss) of the process, MB.
@@ -41,8 +43,8 @@ def _rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def one_size(n_target, K, eps, oversample, full_max, probes, workers):
-    from fmus.daa_fluid import fast
+def one_size(n_target, K, eps, oversample, full_max, workers, enrich=0.5):
+    from fmus.daa_fluid import complement, fast
     from fmus.daa_fluid.daa import DAAFluid
     from fmus.wave.incident import IncidentWave
     from fmus.geometry.generators import sphere
@@ -50,7 +52,8 @@ def one_size(n_target, K, eps, oversample, full_max, probes, workers):
     mesh = sphere(1.0, n_target, kind="quad")
     N = mesh.n_cells
     m = min(N - 2, int(np.ceil(oversample * K)))
-    out = {"N": N, "K": K, "m": m, "eps": eps}
+    k = int(np.ceil(enrich * K))
+    out = {"N": N, "K": K, "m": m, "residuals": k, "eps": eps}
     t0 = time.perf_counter()
     op = fast.FastGH(mesh, eps=eps, workers=workers)
     out["near_s"] = time.perf_counter() - t0
@@ -58,32 +61,32 @@ def one_size(n_target, K, eps, oversample, full_max, probes, workers):
     t0 = time.perf_counter()
     V = fast.smooth_basis(mesh, m)
     out["basis_s"] = time.perf_counter() - t0
-    q = V[:, :16] if N > full_max else V
-    t0 = time.perf_counter()
-    GV, HV = op.G_block(q), op.H_block(q)
-    t = time.perf_counter() - t0
     out["products_estimated"] = N > full_max
-    out["products_s"] = t * m / q.shape[1]
-    if N <= full_max:
-        t0 = time.perf_counter()
-        lam, Phi = fast.ritz_pairs(op, V, K, GV, HV)
-        out["ritz_s"] = time.perf_counter() - t0
-    else:
-        Phi = np.linalg.qr(V[:, :K] * np.sqrt(mesh.cell_areas())[:, None])[0] / np.sqrt(mesh.cell_areas())[:, None]
-        out["ritz_s"] = 0.0
-    del GV, HV, V
-    qq = np.random.default_rng(0).normal(size=N)
-    c0 = op.n_fmm
     t0 = time.perf_counter()
-    op.L(qq)
-    out["L_s"] = time.perf_counter() - t0
-    out["L_fmm"] = op.n_fmm - c0
-    out["complement_s"] = probes * out["L_s"]
-    out["setup_s"] = sum(out[k] for k in ("near_s", "basis_s", "products_s", "ritz_s", "complement_s"))
+    if N <= full_max:                      # products + both Rayleigh-Ritz solves, as reduced_operator
+        lam, Phi, _ = fast.enriched_ritz_pairs(op, V, K, enrich)
+        out["products_s"] = time.perf_counter() - t0
+    else:                                  # 16 densities of each product timed, scaled to m + k
+        q = V[:, :16]
+        op.G_block(q), op.H_block(q)
+        out["products_s"] = (time.perf_counter() - t0) * (m + k) / q.shape[1]
+        Phi = np.linalg.qr(V[:, :K] * np.sqrt(mesh.cell_areas())[:, None])[0] / np.sqrt(mesh.cell_areas())[:, None]
+    del V
+    t0 = time.perf_counter()
+    loc = complement.local_inverse(op)
+    out["local_s"] = time.perf_counter() - t0
+    out["local_nnz_row"] = loc.T.nnz / N
+    out["setup_s"] = sum(out[k] for k in ("near_s", "basis_s", "products_s", "local_s"))
     A = mesh.cell_areas()
     lam = np.sort(np.random.default_rng(2).uniform(0.05, 1.0, K))
-    red = fast.ReducedOperator(A, lam, Phi, np.full(N, 4 * np.pi), 0.01)
+    red = fast.ReducedOperator(A, lam, Phi, np.full(N, 4 * np.pi), local=loc)
+    op.close()
     del op
+    qq = np.random.default_rng(0).normal(size=N)
+    t0 = time.perf_counter()
+    for _ in range(20):
+        loc.M(qq)
+    out["M_ms"] = 1e3 * (time.perf_counter() - t0) / 20
     wave = IncidentWave.plane([1.0, 0, 0], [-1.0, 0, 0], 1e6, 1e-3, c=1500.0, rho=1000.0)
     rng = np.random.default_rng(3)
     import warnings
@@ -285,6 +288,51 @@ def local_complement_study(Ks=(400, 800), radii=(1.5, 3.0, 6.0, 12.0, 24.0)):
                   f"{error(Sk + Pc.T @ np.where(near, d.S, 0.0) @ Pc)}", flush=True)
 
 
+def local_inverse_study(settings=((4, 3), (5, 4), (6, 4.5), (6, 6), (8, 6)), Ks=(400, 800)):
+    """The complement by the local inverse (complement.py) on the shipped 1,984-panel cylinder, fluid only
+    (the load of --ritz): for each (patch, radius) in panel sizes, its set-up, non-zeros a row and the
+    daa2 / daa1 scattered-pressure error against the full dense operator with (a) the kept K dense
+    eigenpairs exact (the local complement's own error) and (b) the default Ritz pairs (m = 1.5 K plus
+    the residuals of K/2, fast.enriched_ritz_pairs) and (c) for comparison the same Ritz pairs with the
+    scalar lam_c complement; max over panels and steps as a fraction of the dense peak."""
+    from fmus.daa_fluid import bem, complement, fast
+    from fmus.geometry.generators import capped_cylinder
+    from fmus.wave.incident import IncidentWave
+    mesh = capped_cylinder(1.2, 0.1, 0.024, n_circ=32)
+    wave = IncidentWave.plane([1.0, 0, 0], [-0.7, 0, 0], 1e6, 1e-4, c=1500.0, rho=1000.0)
+    d = bem.added_mass_operator(mesh)
+    op = fast.FastGH(mesh, eps=1e-3)
+    refs = {o: _daa_run(mesh, d, o, wave) for o in ("daa2", "daa1")}
+    ritz = {}
+    for K in Ks:
+        V = fast.smooth_basis(mesh, int(np.ceil(1.5 * K)))
+        ritz[K] = fast.enriched_ritz_pairs(op, V, K)[:2]
+    print(f"cylinder N {mesh.n_cells}: daa2 / daa1 p_s error vs dense, complement by the local inverse",
+          flush=True)
+    for patch, radius in settings:
+        t0 = time.perf_counter()
+        loc = complement.local_inverse(op, radius=radius, patch=patch)
+        t = time.perf_counter() - t0
+        line = f"  patch {patch:g} h, radius {radius:g} h: {t:.1f} s, {loc.T.nnz / mesh.n_cells:.0f} a row"
+        for K in Ks:
+            exact = fast.ReducedOperator(d.A, d.lam[-K:], d.Phi[:, -K:], d.h_rowsum, local=loc)
+            red = fast.ReducedOperator(d.A, *ritz[K], d.h_rowsum, local=loc)
+            e = []
+            for o, ref in refs.items():
+                pk = np.abs(ref).max()
+                e.append((np.abs(_daa_run(mesh, exact, o, wave) - ref).max() / pk,
+                          np.abs(_daa_run(mesh, red, o, wave) - ref).max() / pk))
+            line += (f"; K {K}: exact pairs {e[0][0]:.1e} / {e[1][0]:.1e}, Ritz pairs {e[0][1]:.1e} / "
+                     f"{e[1][1]:.1e}")
+        print(line, flush=True)
+    for K in Ks:
+        lam, Phi = ritz[K]
+        lam_c = fast.complement_eigenvalue(op.L, d.A, Phi)
+        red = fast.ReducedOperator(d.A, lam, Phi, d.h_rowsum, lam_c)
+        e = [np.abs(_daa_run(mesh, red, o, wave) - ref).max() / np.abs(ref).max() for o, ref in refs.items()]
+        print(f"  K {K}, the same Ritz pairs with the lam_c complement: {e[0]:.1e} / {e[1]:.1e}", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2000, 8000])
@@ -308,6 +356,8 @@ def main():
     ap.add_argument("--orders", nargs="+", default=["daa2"], help="--ritz: DAA orders compared")
     ap.add_argument("--local-complement", action="store_true",
                     help="the best case of a sparse complement (local S entries) on the shipped cylinder")
+    ap.add_argument("--local-inverse", action="store_true",
+                    help="the complement by the local inverse (the default) vs its patch and radius, shipped cylinder")
     ap.add_argument("--one", type=str, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.one:
@@ -319,6 +369,9 @@ def main():
     if a.local_complement:
         local_complement_study()
         return
+    if a.local_inverse:
+        local_inverse_study()
+        return
     if a.ritz:
         if a.threads:
             os.environ.update(OMP_NUM_THREADS=str(a.threads), OPENBLAS_NUM_THREADS=str(a.threads))
@@ -329,7 +382,7 @@ def main():
     rows = []
     for n in a.sizes:
         arg = json.dumps({"n_target": n, "K": min(a.modes, n // 4), "eps": a.eps, "oversample": 1.5,
-                          "full_max": a.full_max, "probes": 4,
+                          "full_max": a.full_max,
                           "workers": a.workers or len(os.sched_getaffinity(0))})
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
         if a.threads:
@@ -341,14 +394,15 @@ def main():
         r = json.loads(res.stdout.strip().splitlines()[-1])
         rows.append(r)
         est = " (est. from one 16-density chunk)" if r["products_estimated"] else ""
-        print(f"N {r['N']:6d} K {r['K']} m {r['m']}: set-up {r['setup_s']:.0f} s = near {r['near_s']:.1f} s "
-              f"({r['near_pairs']} pairs) + basis {r['basis_s']:.1f} s + G V, H V {r['products_s']:.0f} s{est} "
-              f"+ Ritz {r['ritz_s']:.1f} s + lam_c {r['complement_s']:.1f} s (L solve "
-              f"{r['L_s']:.2f} s, {r['L_fmm']} FMM); step daa2 {r['step_daa2_ms']:.1f} ms, daa2d "
+        print(f"N {r['N']:6d} K {r['K']} m {r['m']} + {r['residuals']}: set-up {r['setup_s']:.0f} s = near "
+              f"{r['near_s']:.1f} s ({r['near_pairs']} pairs) + basis {r['basis_s']:.1f} s + products and Ritz "
+              f"{r['products_s']:.0f} s{est} + local inverse {r['local_s']:.1f} s ({r['local_nnz_row']:.0f} a "
+              f"row, M v {r['M_ms']:.1f} ms); step daa2 {r['step_daa2_ms']:.1f} ms, daa2d "
               f"{r['step_daa2d_ms']:.1f} ms; RSS {r['rss_mb']:.0f} MB", flush=True)
     if len(rows) >= 2:
         N = np.log([r["N"] for r in rows])
-        for key in ("near_s", "basis_s", "products_s", "L_s", "setup_s", "step_daa2_ms", "step_daa2d_ms", "rss_mb"):
+        for key in ("near_s", "basis_s", "products_s", "local_s", "setup_s", "M_ms", "step_daa2_ms",
+                    "step_daa2d_ms", "rss_mb"):
             slope = np.polyfit(N, np.log([r[key] for r in rows]), 1)[0]
             print(f"fitted exponent of {key}: N^{slope:.2f}")
 

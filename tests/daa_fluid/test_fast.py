@@ -230,6 +230,8 @@ def test_cache_reuses_same_mesh_and_parameters(tmp_path):
     assert len(list(tmp_path.glob("fast-*.npz"))) == 1
     b = fast.cached_reduced_operator(m, tmp_path, modes=4, eps=1e-4)
     assert "cached" in b.info and np.array_equal(a.Phi, b.Phi) and np.array_equal(a.lam, b.lam)
+    assert a.local is not None and b.local.mu_min == a.local.mu_min        # the local complement too
+    assert (b.local.T != a.local.T).nnz == 0 and b.local.T.nnz == a.local.T.nnz
     c = fast.cached_reduced_operator(m, tmp_path, modes=9, eps=1e-4)    # n <= 2: ends at a gap
     assert c.lam.size == 9 and len(list(tmp_path.glob("fast-*.npz"))) == 2
 

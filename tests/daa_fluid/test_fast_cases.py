@@ -3,33 +3,33 @@ their shipped 1,984-panel meshes, against the dense operator (issue 17): the str
 
 And the evacuated steel sphere of tests/test_sphere_exact.py (864-quad cube-sphere, a = 0.5 m,
 daa2, to 1 ms): its radial displacement w at 0 / 90 / 180 deg from the front pole and its centre of
-mass. Measured, K = 150 / 250 / 350 / 450 (modes kept 150 / 249 / 348 / 449): w 4.0e-3 / 1.6e-3 /
-1.7e-3 / 3.8e-4 (0 deg), 5.6e-3 / 1.1e-3 / 6.6e-4 / 3.4e-4 (90), 2.4e-3 / 7.3e-4 / 4.9e-4 / 1.3e-4
-(180); x_cm 6.9e-6 / 2.8e-6 / 2.2e-6 / 2.3e-6.
+mass. Measured with the default fast operator, K = 50 / 100 / 150 / 250: w 3.9e-4 / 2.0e-4 / 6.0e-4 /
+1.1e-4 (0 deg), 2.4e-3 / 1.1e-3 / 5.4e-4 / 3.7e-4 (90), 1.2e-3 / 1.3e-3 / 7.4e-4 / 2.2e-4 (180); x_cm
+4-6e-6. (Before session 11, lam_c complement: 4.0e-3 / 5.6e-3 / 2.4e-3 at K = 150, 3.8e-4 / 3.4e-4 /
+1.3e-4 at K = 450.) The test takes K = 250.
 
 Both cylinder cases run as shipped (2 ms, dt = 1 us, explicit coupling, daa2) with the fluid's operator
 "dense" and "fast". The figure is the largest difference over particles (or the probe) and over the
 whole history, as a fraction of the dense run's peak.
 
-Convergence in the compression parameter, the modes asked K (kept: 399 of 400, 798 of 800; m = 1.5 K
-Ritz basis, lam_c complement;
-docs/bem.md §8), measured when this test was written:
+The default fast operator (session 11): m = 1.5 K Laplace-Beltrami functions widened by the residuals of
+the K/2 largest Ritz pairs, the complement by the local inverse (complement.py: patch 6 h, radius 4.5 h).
+Measured when this test was written, K asked (kept: 399 of 400, 798 of 800):
 
-    5.1 longitudinal    K = 400   600     800        5.2 transverse   K = 400   600     800
-    u (all particles)   3.5e-3    5.2e-4  2.0e-4     u                2.0e-3    2.4e-4  1.4e-4
-    head_ux             8.6e-4    1.7e-4  9.0e-5     head_uz          7.8e-4    1.9e-4  5.2e-5
-    mid_radial          4.0e-3    1.1e-3  2.6e-4     upper_uz         2.1e-3    2.1e-4  7.6e-5
-                                                     pole_uz          7.7e-5    3.1e-5  1.9e-5
-    v (all particles)   3.6e-2    7.3e-3  2.8e-3     v                2.6e-2    4.5e-3  3.4e-3
-    p (all panels)      5.0e-2    2.9e-2  2.3e-2     p                3.4e-2    2.6e-2  2.1e-2
+    5.1 longitudinal    K = 400   800        5.2 transverse    K = 400   800
+    u (all particles)   3.2e-5    7.4e-6     u                 ...       8.7e-6
+    head_ux             2.0e-5    7.0e-6     head_uz                     3.5e-6
+    mid_radial          6.9e-5    1.8e-5     upper_uz                    3.9e-6
+                                             pole_uz                     1.5e-6
+    v (all particles)   4.6e-4    9.2e-5     v                           1.0e-4
+    p (all panels)      5.3e-4    2.7e-4     p                           4.5e-4
 
-The dense eigenbasis truncated to the same K with the exact complement mean gives 3.2e-3 (K = 400),
-1.5e-4 (800) and 5.5e-5 (1,100) on u of 5.1: at K = 800 the Ritz pairs add 5e-5. The displacements
-(and so strains) converge to within 1e-3 of the dense operator's peak at K = 800, the issue's target;
-the velocities and the wall pressures do not: their error sits at the front, in the complement (the
-N - K modes integrated at one mean eigenvalue), and stays at 2.8e-3 and 2.3e-2 of peak at K = 800
-(2.1e-3 and 1.6e-2 for the dense basis at K = 1,100). Those are checked against their own measured
-figures with a 2x margin, so that a worse operator fails.
+With patch 8 h and radius 6 h (4.5 times the set-up of the local inverse at 50,000 panels) 5.1 at K = 400
+reads u 2.3e-5, v 2.4e-4, p 2.9e-4. Before session 11 (m = 1.5 K, the lam_c complement) it read u 3.5e-3,
+v 3.6e-2, p 5.0e-2 at K = 400 and 2.0e-4, 2.8e-3, 2.3e-2 at K = 800: that operator is kept here
+(complement = "lam_c") to show that the check separates a converged operator from one that is not.
+Every figure, displacements, velocities and wall pressures, is held to the issue's 1e-3 of peak at the
+default K = 400.
 """
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ from orchestrator.case import load_case
 from orchestrator.results import open_results
 from orchestrator.run import run_case
 
-TOL = 1e-3          # the issue's target for the results (displacements) at K = 800
+TOL = 1e-3          # the issue's target for the results, at the default K = 400
 
 
 def _run(tmp, cache, name, **fluid):
@@ -70,19 +70,20 @@ def _err(a, b):
 def errors(tmp_path_factory, fmu_cache):
     tmp = tmp_path_factory.mktemp("fast_cases")
     out, diag = {}, {}
-    for name, Ks in (("paper_5_1_longitudinal", (400, 800)), ("paper_5_2_transverse", (800,))):
+    for name, runs in (("paper_5_1_longitudinal", ("local", "lam_c")), ("paper_5_2_transverse", ("local",))):
         dense, diag[name, "dense"] = _run(tmp, fmu_cache, name)
-        for K in Ks:
-            fast_run, diag[name, K] = _run(tmp, fmu_cache, name, operator="fast", fast_modes=K)
-            out[name, K] = _err(fast_run, dense)
+        for comp in runs:
+            fast_run, diag[name, comp] = _run(tmp, fmu_cache, name, operator="fast", fast_modes=400,
+                                              complement=comp)
+            out[name, comp] = _err(fast_run, dense)
     print(out)
     out["diagnostics"] = diag
     return out
 
 
 @pytest.mark.parametrize("name", ["paper_5_1_longitudinal", "paper_5_2_transverse"])
-def test_displacements_within_target_at_800_modes(errors, name):
-    e = errors[name, 800]
+def test_displacements_within_target(errors, name):
+    e = errors[name, "local"]
     probes = [k for k in e if k not in ("u", "v", "p")]
     assert probes
     assert e["u"] < TOL, e
@@ -90,27 +91,27 @@ def test_displacements_within_target_at_800_modes(errors, name):
         assert e[k] < TOL, (k, e)
 
 
-@pytest.mark.parametrize("name, v_max, p_max", [("paper_5_1_longitudinal", 2 * 2.8e-3, 2 * 2.3e-2),
-                                                 ("paper_5_2_transverse", 2 * 3.4e-3, 2 * 2.1e-2)])
-def test_velocities_and_pressures_at_their_measured_level(errors, name, v_max, p_max):
-    """Not the 1e-3 target (module docstring): held at 2x the measured figure so that a worse fast
-    operator fails."""
-    e = errors[name, 800]
-    assert e["v"] < v_max and e["p"] < p_max, e
+@pytest.mark.parametrize("name", ["paper_5_1_longitudinal", "paper_5_2_transverse"])
+def test_velocities_and_pressures_within_target(errors, name):
+    """The velocities of every particle and the wall pressures of every panel, over the whole history."""
+    e = errors[name, "local"]
+    assert e["v"] < TOL and e["p"] < TOL, e
 
 
 def test_the_check_separates_converged_from_not(errors):
-    """At K = 400 the same check fails by 3.5x on the displacements: the target needs K ~ 800 here."""
-    assert errors["paper_5_1_longitudinal", 400]["u"] > 2 * TOL, errors["paper_5_1_longitudinal", 400]
+    """The lam_c complement at the same K fails the same check by ~3x on the displacements and ~50x on
+    the pressures (module docstring)."""
+    e = errors["paper_5_1_longitudinal", "lam_c"]
+    assert e["u"] > 2 * TOL and e["p"] > 20 * TOL, e
 
 
 def test_sphere_displacements_within_target():
-    """The 864-quad sphere at K = 450 (about half its modes; module docstring) against dense."""
+    """The 864-quad sphere at K = 250 (module docstring) against dense."""
     sys.path.insert(0, str(Path(__file__).parents[1]))
     from test_sphere_exact import A, coupled_shell_run
     mesh = sphere(A, 864, kind="quad")
     _, W, X, _ = coupled_shell_run(mesh, added_mass_operator(mesh), "daa2", 2e-6, 1.0e-3)
-    op = fast.reduced_operator(mesh, modes=450)
+    op = fast.reduced_operator(mesh, modes=250)
     _, Wf, Xf, _ = coupled_shell_run(mesh, op, "daa2", 2e-6, 1.0e-3)
     ew = np.abs(Wf - W).max(axis=1) / np.abs(W).max(axis=1)
     assert np.all(ew < TOL), ew
@@ -120,15 +121,15 @@ def test_sphere_displacements_within_target():
 def test_summary_reports_the_modes_kept(errors):
     """summary.json says how many modes the fluid integrates one by one (contract 1.5
     operator_modes): all 1,984 for dense; for fast at most the K asked, fewer only to end at a
-    spectral gap (measured: 798 of 800, 399 of 400: degenerate pairs of the 32-gon cylinder at the
-    cut), with a warning naming fast_modes."""
+    spectral gap (measured: 399 of 400: degenerate pairs of the 32-gon cylinder at the cut), with a
+    warning naming fast_modes."""
     d = errors["diagnostics"]
     name = "paper_5_1_longitudinal"
     assert d[name, "dense"]["fluid"]["operator_modes"] == 1984 and not d[name, "dense"]["warnings"]
-    for K in (400, 800):
-        kept = d[name, K]["fluid"]["operator_modes"]
-        assert K - 8 <= kept <= K, (K, kept)
-        assert any("fast_modes" in w and f"{kept} of its 1984" in w for w in d[name, K]["warnings"])
+    for comp in ("local", "lam_c"):
+        kept = d[name, comp]["fluid"]["operator_modes"]
+        assert 392 <= kept <= 400, (comp, kept)
+        assert any("fast_modes" in w and f"{kept} of its 1984" in w for w in d[name, comp]["warnings"])
 
 
 def test_a_fluid_warning_reaches_the_summary(tmp_path, fmu_cache):
