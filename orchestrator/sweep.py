@@ -394,7 +394,7 @@ def prepare_operators(members, paths, *, log=print) -> list[dict]:
         try:
             bem.cached_added_mass_operator(mesh, folder)
         except bem.OperatorTooLarge as exc:      # bad input (exit 2), named, before any member runs
-            raise SweepError(f"member {m.name!r}: fluid.parameters.operator = {operator!r}: {exc}; "
+            raise SweepError(f"{m.case.path}: member {m.name}: [fluid.parameters] operator = {operator!r}: {exc}; "
                              "use operator = 'fast' (fast_modes)") from None
         dt = time.perf_counter() - tic
         rec = {"fmu": str(fmu), "n_panels": int(mesh.n_cells), "file": str(f),

@@ -255,9 +255,7 @@ def test_resume_after_interrupt(tmp_path, fmu_cache, cluster):
     assert peaks == pytest.approx(peaks[0] * np.arange(1, 6), rel=1e-9)   # linear in P0
 
 
-def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatch):
-    monkeypatch.setenv("UNDEX_CACHE", str(tmp_path / "undex_cache"))
-    _write(tmp_path, "sphere.toml", """
+_SPHERE_CASE = """
         [structure]
         unit = "rigid_body"
         mesh = { generator = "sphere", radius = 1.0, n_cells_target = 150 }
@@ -278,7 +276,12 @@ def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatc
         [output]
         plots = false
         fields = false
-        """)
+        """
+
+
+def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatch):
+    monkeypatch.setenv("UNDEX_CACHE", str(tmp_path / "undex_cache"))
+    _write(tmp_path, "sphere.toml", _SPHERE_CASE)
     s = _write(tmp_path, "s.toml", f"""
         [sweep]
         case = "sphere.toml"
@@ -300,6 +303,31 @@ def test_members_share_one_bem_assembly(tmp_path, fmu_cache, cluster, monkeypatc
     assert st.st_ino == op["inode"]
     assert st.st_mtime_ns > op["mtime_ns"]
     assert {m["pid"] for m in res["members"]} - {os.getpid()}
+
+
+def test_dense_operator_too_large_for_the_machine_stops_the_sweep(tmp_path, capsys, fmu_cache, monkeypatch):
+    """A member asking for operator = dense on a machine without the memory for it: exit 2 before any
+    member runs, the message naming the member, the parameter and the memory (bem.check_dense_fits;
+    psutil patched to report 0.1 MB available), no traceback."""
+    import psutil
+    monkeypatch.setenv("UNDEX_CACHE", str(tmp_path / "undex_cache"))
+    _write(tmp_path, "sphere.toml", _SPHERE_CASE.replace('order = "daa2",', 'order = "daa2", operator = "dense",'))
+    s = _write(tmp_path, "s.toml", f"""
+        [sweep]
+        case = "sphere.toml"
+        [[sweep.vary]]
+        key = "fluid.parameters.P0"
+        values = [1.0e6, 2.0e6]
+        [output]
+        dir = "{tmp_path / 'o'}"
+        """)
+    real = psutil.virtual_memory()
+    monkeypatch.setattr(psutil, "virtual_memory", lambda: real._replace(available=10**5))
+    assert main(["sweep", str(s), "--cache", str(fmu_cache)]) == 2
+    err = capsys.readouterr().err
+    assert "sphere.toml: member m000: [fluid.parameters] operator = 'dense'" in err and "GB" in err, err
+    assert "Traceback" not in err
+    assert not (tmp_path / "o" / "m000").exists()
 
 
 def test_charge_geometry_and_shock_factors():
