@@ -79,7 +79,8 @@ def unit_diagnostics(master, dt: float, *, stream=sys.stderr) -> dict:
     if fl["operator_modes"] is not None and fl["operator_modes"] < len(master.Af):
         warnings.append(
             f"the fluid's reduced operator integrates {fl['operator_modes']} of its {len(master.Af)} modes one "
-            "by one, the rest lumped: its results converge to the dense operator's with the modes kept "
+            "by one, the rest by its complement: its results converge to the dense operator's with the "
+            "modes kept "
             "(daa_fluid: fast_modes; docs/bem.md §8)")
     for w in warnings:
         print(f"warning: {w}", file=stream)

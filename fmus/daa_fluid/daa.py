@@ -208,7 +208,7 @@ class DAAFluid:
     @property
     def operator_modes(self):
         """Modes of the added-mass operator integrated one by one: N for the dense operator, the K
-        kept by a reduced one (fast.py; the rest lumped at lam_c or the plane-wave limit)."""
+        kept by a reduced one (fast.py; the rest by its local inverse, at lam_c or at the plane-wave limit)."""
         return int(self._operator().lam.size)
 
     @property
