@@ -5,13 +5,18 @@ Tolerances from the studies of docs/bem.md §8 (``bench_fast_fluid.py --local-in
 the pairs within 3 h (1.2e-4 at 12 h: the limit is the dense S^-1's own round-off-free value, so
 patch size, not precision, sets it).
 """
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from fmus.daa_fluid import bem, complement, fast
-from fmus.daa_fluid.daa import DAAFluid
 from fmus.geometry.generators import capped_cylinder
 from fmus.wave.incident import IncidentWave
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+from bench_fast_fluid import _daa_run  # noqa: E402  (the studies' load: plane step wave + rigid ramp)
 
 
 @pytest.fixture(scope="module")
@@ -68,19 +73,8 @@ def test_local_complement_with_exact_kept_modes(cylinder, order, tol):
     red = fast.ReducedOperator(d.A, d.lam[-K:], d.Phi[:, -K:], d.h_rowsum, local=loc)
     wave = IncidentWave.plane([1.0, 0, 0], [-0.7, 0, 0], 1e6, 1e-4, c=1500.0, rho=1000.0)
 
-    def run(o, nst=200, dt=2e-6):
-        f = DAAFluid(mesh, rho=1000.0, c=1500.0, order=order, wave=wave).assemble(operator=o).initialize(0.0)
-        N = mesh.n_cells
-        u, v, out = np.zeros((N, 3)), np.zeros((N, 3)), []
-        for i in range(nst):
-            v[:, 0] = 0.2 * min(1.0, i * dt / 2e-4)
-            f.step(i * dt, dt, u, v)
-            u[:, 0] += v[:, 0] * dt
-            out.append(f.p_sca.copy())
-        return np.array(out)
-
-    ref = run(d)
-    err = np.abs(run(red) - ref).max() / np.abs(ref).max()
+    ref = _daa_run(mesh, d, order, wave, nst=200)
+    err = np.abs(_daa_run(mesh, red, order, wave, nst=200) - ref).max() / np.abs(ref).max()
     print(f"{order}: exact K = {K} pairs + local complement vs dense {err:.2e}")
     assert err < tol
 
