@@ -14,9 +14,10 @@ distance and a last-bit change of the mesh cannot move a panel between patches.
 
 The complement then evolves in physical space under M = T A in place of L^-1 (orders.py): the all-mode
 state x of the order under M, of which only the complement part Q x = x - Phi Phi^T A x is kept. On the
-shipped 1,984-panel cylinder the daa2 scattered pressure under a plane step wave is then within 4e-4
-(K = 400) and 2e-4 (K = 800) of the dense operator's peak at radius 6 h, against 9e-2 and 5e-2 with the
-scalar lam_c complement (``tests/benchmarks/bench_fast_fluid.py --local-inverse``).
+shipped 1,984-panel cylinder, with the K kept eigenpairs exact, the daa2 scattered pressure under a
+plane step wave is then within 1.0e-3 (K = 400) and 4.3e-4 (K = 800) of the dense operator's peak at
+the defaults (3.7e-4 and 2.1e-4 at patch 8 h, radius 6 h), against 8.8e-2 and 4.7e-2 with the scalar
+lam_c complement (``tests/benchmarks/bench_fast_fluid.py --local-inverse``; docs/bem.md §8).
 """
 from __future__ import annotations
 

@@ -74,10 +74,10 @@ class DAAFluidSlave(_base.UnitSlave):
               "this many panels (peak memory 32 N^2 bytes: 3.2 GB at 10,000), the fast one beyond",
               kind="Integer", bounds="[0, inf)"),
         Param("fast_modes", 400, "", "modes kept by operator = fast (at most; fewer where the count would "
-              "split a degenerate set); results converge to the dense operator's as it grows (the "
-              "shipped cylinders' displacements to 1e-3 of peak at 800 of their 1,984 panels; no rule "
-              "predicts the count for another body or load: raise it until the results hold), "
-              "docs/bem.md 8", kind="Integer"),
+              "split a degenerate set); results converge to the dense operator's as it grows (with "
+              "complement = local the shipped cylinders' displacements, velocities and pressures are "
+              "within 1e-3 of peak at 400 of their 1,984 panels; no rule predicts the count for "
+              "another body or load: raise it until the results hold), docs/bem.md 8", kind="Integer"),
         Param("complement", "local", "", "operator = fast, daa1/daa2: the modes not kept follow the "
               "order under a sparse local inverse of the operator (local, complement.py) | at their mean "
               "eigenvalue (lam_c) | at the plane-wave limit (pwa); docs/bem.md 8",
