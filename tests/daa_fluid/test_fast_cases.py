@@ -17,17 +17,18 @@ the K/2 largest Ritz pairs, the complement by the local inverse (complement.py: 
 Measured when this test was written, K asked (kept: 399 of 400, 798 of 800):
 
     5.1 longitudinal    K = 400   800        5.2 transverse    K = 400   800
-    u (all particles)   3.2e-5    7.4e-6     u                 ...       8.7e-6
-    head_ux             2.0e-5    7.0e-6     head_uz                     3.5e-6
-    mid_radial          6.9e-5    1.8e-5     upper_uz                    3.9e-6
-                                             pole_uz                     1.5e-6
-    v (all particles)   4.6e-4    9.2e-5     v                           1.0e-4
-    p (all panels)      5.3e-4    2.7e-4     p                           4.5e-4
+    u (all particles)   3.2e-5    7.4e-6     u                 4.8e-5    8.7e-6
+    head_ux             2.0e-5    7.0e-6     head_uz           1.8e-5    3.5e-6
+    mid_radial          6.9e-5    1.8e-5     upper_uz          2.4e-5    3.9e-6
+                                             pole_uz           2.6e-6    1.5e-6
+    v (all particles)   4.6e-4    9.2e-5     v                 6.6e-4    1.0e-4
+    p (all panels)      5.3e-4    2.7e-4     p                 7.3e-4    4.5e-4
 
 With patch 8 h and radius 6 h (4.5 times the set-up of the local inverse at 50,000 panels) 5.1 at K = 400
 reads u 2.3e-5, v 2.4e-4, p 2.9e-4. Before session 11 (m = 1.5 K, the lam_c complement) it read u 3.5e-3,
 v 3.6e-2, p 5.0e-2 at K = 400 and 2.0e-4, 2.8e-3, 2.3e-2 at K = 800: that operator is kept here
-(complement = "lam_c") to show that the check separates a converged operator from one that is not.
+(complement = "lam_c"; 5.2 at K = 400: u 1.9e-3, v 2.4e-2, p 3.4e-2) to show that the check separates
+a converged operator from one that is not.
 Every figure, displacements, velocities and wall pressures, is held to the issue's 1e-3 of peak at the
 default K = 400.
 """
