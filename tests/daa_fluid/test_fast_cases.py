@@ -27,8 +27,9 @@ Measured when this test was written, K asked (kept: 399 of 400, 798 of 800):
 With patch 8 h and radius 6 h (4.5 times the set-up of the local inverse at 50,000 panels) 5.1 at K = 400
 reads u 2.3e-5, v 2.4e-4, p 2.9e-4. Before session 11 (m = 1.5 K, the lam_c complement) it read u 3.5e-3,
 v 3.6e-2, p 5.0e-2 at K = 400 and 2.0e-4, 2.8e-3, 2.3e-2 at K = 800: that operator is kept here
-(complement = "lam_c"; 5.2 at K = 400: u 1.9e-3, v 2.4e-2, p 3.4e-2) to show that the check separates
-a converged operator from one that is not.
+(complement = "lam_c", on the same Davidson-widened pairs: 5.1 at K = 400 u 3.2e-3, v 3.5e-2,
+p 5.3e-2; 5.2 u 1.9e-3, v 2.4e-2, p 3.4e-2) to show that the check separates a converged operator
+from one that is not.
 Every figure, displacements, velocities and wall pressures, is held to the issue's 1e-3 of peak at the
 default K = 400.
 """
