@@ -123,9 +123,10 @@ class _PsiOrder(Order):
         raise NotImplementedError
 
     def advance(self, um, xim, h):
-        """The kept modes (modal, inputs projected); with a reduced operator's lam_c also its complement:
-        all modes at lam_c (physical, from um) minus the kept modes' lam_c part (modal, from the
-        projected inputs), docs/bem.md §8."""
+        """The kept modes (modal, inputs projected); with a reduced operator also its complement
+        (docs/bem.md §8): with its local inverse, the complement part x - Phi Phi^T A x of an all-mode
+        physical state x under M = T A (RK4, ``_integrate_local``); with its lam_c, all modes at lam_c
+        (physical, from um) minus the kept modes' lam_c part (modal, from the projected inputs)."""
         f = self.f
         st = f._state
         uh = f._project("u", um)
