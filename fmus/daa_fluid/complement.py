@@ -68,14 +68,21 @@ class LocalInverse:
         return (self.T.data.nbytes + self.T.indices.nbytes + self.T.indptr.nbytes + self.A.nbytes
                 + self._TA.data.nbytes + self._TA.indices.nbytes + self._TA.indptr.nbytes)
 
-    def arrays(self):
-        """(data, indices, indptr, [mu_min]) for a cache file."""
-        return self.T.data, self.T.indices, self.T.indptr, np.array([self.mu_min])
+    def packed(self):
+        """T and mu_min as one float array, for a cache file: [nnz, mu_min, data, indices, indptr]
+        (the integers exact in float64 below 2^53)."""
+        T = self.T
+        return np.concatenate([[T.nnz, self.mu_min], T.data, T.indices, T.indptr]).astype(float)
 
     @classmethod
-    def from_arrays(cls, A, data, indices, indptr, mu):
-        N = A.size
-        return cls(sp.csr_matrix((data, indices, indptr), shape=(N, N)), A, mu_min=float(mu[0]))
+    def unpack(cls, A, z):
+        """The inverse of ``packed`` for the panel areas A (N,); None for an empty array."""
+        if z.size == 0:
+            return None
+        nnz, N = int(z[0]), A.size
+        data, indices, indptr = z[2:2 + nnz], z[2 + nnz:2 + 2 * nnz], z[2 + 2 * nnz:]
+        T = sp.csr_matrix((data, indices.astype(np.int32), indptr.astype(np.int32)), shape=(N, N))
+        return cls(T, A, mu_min=float(z[1]))
 
 
 def _cubes(x, side):

@@ -180,7 +180,7 @@ class DAAFluid:
         self._sampler = None
         self._order.setup()
         reduced = getattr(self._bem, "lam_c", None) is not None or getattr(self._bem, "local", None) is not None
-        if reduced and not self._order.complement_lam_c:
+        if reduced and not self._order.integrates_complement:
             warnings.warn(f"order {self.order!r} keeps the reduced operator's complement at the plane-wave "
                           "limit (only daa1, daa2 integrate it; docs/bem.md §8)", stacklevel=2)
         self._assembled = True

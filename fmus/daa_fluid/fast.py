@@ -24,11 +24,13 @@ G V, H V (2 m FMM densities, no solves) give the Galerkin L V ~ V X and the Ritz
 "lanczos": ARPACK (scipy.sparse.linalg.eigsh) on A^-1/2 S A^-1/2, two GMRES solves per mat-vec.
 
 The result (``ReducedOperator``) has the attributes daa.py reads from a bem.BEMResult: ``A`` (N,) m2,
-``lam`` (K,) m ascending, ``Phi`` (N, K) with Phi^T A Phi = I, ``h_rowsum`` (N,), plus ``lam_c`` [m], the
-mean eigenvalue of the N - K modes not kept (``complement_eigenvalue``, a Hutchinson estimate). daa.py
+``lam`` (K,) m ascending, ``Phi`` (N, K) with Phi^T A Phi = I, ``h_rowsum`` (N,), plus the complement
+(the N - K modes not kept): ``local``, a sparse local inverse T ~ S^-1 (complement.py, the default), or
+``lam_c`` [m], their mean eigenvalue (``complement_eigenvalue``, a Hutchinson estimate). daa.py
 integrates the K modes exactly, as in the dense case; daa1 and daa2 integrate the complement as the same
-order at the one eigenvalue lam_c (orders._lam_c), the other orders keep it at its early-time
-(plane-wave) limit p = rho c u_s (daa2d: with its curvature term; none under vma) and warn.
+order under M = T A (orders._local) or at the one eigenvalue lam_c (orders._lam_c), the other orders
+keep it at its early-time (plane-wave) limit p = rho c u_s (daa2d: with its curvature term; none under
+vma) and warn. The Ritz pairs are widened by one Davidson step (``enriched_ritz_pairs``).
 docs/bem.md §8 gives the measured errors.
 """
 from __future__ import annotations
@@ -417,21 +419,8 @@ class ReducedOperator:
 
     @property
     def local_arrays(self):
-        """The local inverse as one float array for the cache file: [nnz, N + 1, mu_min, data,
-        indices, indptr] (empty without one)."""
-        if self.local is None:
-            return np.zeros(0)
-        data, indices, indptr, mu = self.local.arrays()
-        return np.concatenate([[data.size, indptr.size, mu[0]], data, indices, indptr]).astype(float)
-
-    @staticmethod
-    def local_from_array(A, z):
-        if z.size == 0:
-            return None
-        nnz, nptr = int(z[0]), int(z[1])
-        data, rest = z[3:3 + nnz], z[3 + nnz:]
-        return LocalInverse.from_arrays(A, data, rest[:nnz].astype(np.int32), rest[nnz:nnz + nptr].astype(np.int32),
-                                        z[2:3])
+        """The local inverse packed for the cache file (``LocalInverse.packed``; empty without one)."""
+        return np.zeros(0) if self.local is None else self.local.packed()
 
     @property
     def S(self):
@@ -556,7 +545,8 @@ def ritz_pairs(op, V, K, GV=None, HV=None, gap=None, coefficients=False):
     V^T S V = sym(V^T A V X) and the symmetric pencil (V^T S V, V^T A V). Returns lam (K',) m ascending
     and Phi (N, K'), Phi^T A Phi = I, K' <= K the largest count ending at a relative gap of the Ritz
     values above ``gap`` (default 10 x the FMM precision reached, ``FastGH.precision``, which splits exact degeneracies by about it):
-    never a cut inside a degenerate set (``cut_at_gap``); with ``coefficients`` also Y (m, K'), Phi = V Y."""
+    never a cut inside a degenerate set (``cut_at_gap``); with ``coefficients`` lam and Y (m, K') instead,
+    Phi = V Y not formed."""
     A = op.A
     AV = A[:, None] * V
     Mv = V.T @ AV
@@ -568,7 +558,7 @@ def ritz_pairs(op, V, K, GV=None, HV=None, gap=None, coefficients=False):
     lam, Y = sla.eigh(0.5 * (Sv + Sv.T), Mv)
     K = cut_at_gap(lam[::-1], K, 10.0 * op.precision if gap is None else gap)
     Y = Y[:, -K:]
-    return (lam[-K:], V @ Y, Y) if coefficients else (lam[-K:], V @ Y)
+    return (lam[-K:], Y) if coefficients else (lam[-K:], V @ Y)
 
 
 def enriched_ritz_pairs(op, V, K, enrich=0.5):
@@ -580,10 +570,10 @@ def enriched_ritz_pairs(op, V, K, enrich=0.5):
     cylinder (m = 600, K = 400) it brings the Ritz vectors near the cut to the accuracy of the exact
     eigenvectors for the daa2 pressures with the local complement (docs/bem.md §8)."""
     GV, HV = op.G_block(V), op.H_block(V)
-    lam, Phi, Y = ritz_pairs(op, V, K, GV, HV, coefficients=True)
+    lam, Y = ritz_pairs(op, V, K, GV, HV, coefficients=True)
     k = min(lam.size, int(np.ceil(enrich * K)))
     if k <= 0:
-        return lam, Phi, 0
+        return lam, V @ Y, 0
     Yk, lk = Y[:, -k:], lam[-k:]
     W = GV @ Yk - (HV @ Yk) * lk[None, :]
     A = op.A
@@ -717,7 +707,7 @@ def cached_reduced_operator(mesh, folder, **params):
 
     def load(arrs):
         r = ReducedOperator(*arrs[:4], lam_c=float(arrs[4]), info={"cached": str(path)},
-                            local=ReducedOperator.local_from_array(arrs[0], arrs[5]))
+                            local=LocalInverse.unpack(arrs[0], arrs[5]))
         return r if r.Phi.shape[0] == n and r.Phi.shape[1] == r.lam.size else None
 
     key = operator_key(mesh, **{k: v for k, v in params.items() if k != "workers"})   # same result

@@ -62,7 +62,7 @@ class Order:
     integrates = True            # has a state advanced by ``advance``
     needs_rate = False           # ``scattered`` takes du_s/dt
     matvecs = 2                  # dense N x N mat-vecs per sub-step (docs/daa.md §4.5)
-    complement_lam_c = False     # integrates a reduced operator's complement (lam_c or local; daa1, daa2)
+    integrates_complement = False   # integrates a reduced operator's complement (local or lam_c; daa1, daa2)
 
     def __init__(self, fluid):
         self.f = fluid
@@ -111,9 +111,9 @@ class _PsiOrder(Order):
         st["yd"] = np.zeros(k)                              # its rate
         st["pending"] = 0.0
         st["chi"] = np.zeros(m)                             # physical psi
-        if self.complement_lam_c and _local(self.f) is not None:   # complement by the local inverse
+        if self.integrates_complement and _local(self.f) is not None:   # complement by the local inverse
             st["xl"], st["xdl"] = np.zeros(m), np.zeros(m)  # all modes under M = T A, physical
-        elif self.complement_lam_c and _lam_c(self.f) is not None:   # complement at one lam_c (fast.py)
+        elif self.integrates_complement and _lam_c(self.f) is not None:   # complement at one lam_c (fast.py)
             st["yc"], st["ydc"] = np.zeros(k), np.zeros(k)  # the kept modes' part of it (subtracted)
             st["xc"], st["xdc"] = np.zeros(m), np.zeros(m)  # all modes at lam_c, physical
 
@@ -131,9 +131,10 @@ class _PsiOrder(Order):
         st = f._state
         uh = f._project("u", um)
         self._integrate(("y", "yd"), f._lam, "modes", h, uh)
-        loc = _local(f) if self.complement_lam_c else None
+        loc = _local(f) if self.integrates_complement else None
         if loc is not None:
-            n = f._coeff(("rk4", self.name), h, lambda: max(1, math.ceil(self.rate * f.c * loc.mu_max * h / _RK4_STEP)))
+            # the eigenvalues of both orders' systems have modulus c mu <= c mu_max (daa2: c mu (-1 +- i sqrt 3) / 2)
+            n = f._coeff(("rk4", self.name), h, lambda: max(1, math.ceil(f.c * loc.mu_max * h / _RK4_STEP)))
             for j in range(um.shape[0]):
                 self._integrate_local(loc, h / n, n, f.rho * f.c * um[j])
             x = st["xl"]
@@ -169,8 +170,7 @@ def _lam_c(f):
 class DAA1(_PsiOrder):
     """L psi' + c psi = -rho c^2 u_s (docs/daa.md §2.3, §4.3)."""
     name = "daa1"
-    complement_lam_c = True
-    rate = 1.0                   # largest |eigenvalue| of the local complement's system / (c mu_max)
+    integrates_complement = True
 
     def _integrate_local(self, loc, k, n, ru):
         """n RK4 steps k of x' = -c M (x + rho c u^), ru = rho c u^ (Pa)."""
@@ -204,8 +204,7 @@ def _osc(f, h, beta):
 class DAA2(_PsiOrder):
     """The seed paper's eq. 20 (docs/daa.md §2.4): psi'' + c L^-1 psi' + c^2 L^-2 psi = -rho c^3 L^-2 u_s."""
     name = "daa2"
-    complement_lam_c = True
-    rate = 1.0                   # |c mu (-1/2 +- i sqrt(3)/2)| / (c mu_max)
+    integrates_complement = True
 
     def _integrate_local(self, loc, k, n, ru):
         """n RK4 steps k of x'' = -M (c x' + c^2 M (x + rho c u^)), ru = rho c u^ (Pa)."""

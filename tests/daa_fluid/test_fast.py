@@ -201,7 +201,7 @@ def test_bad_input_named():
     with pytest.raises(ValueError, match="eps"):
         fast.FastGH(m, eps=0.0)
     for kw, name in ((dict(method="arnoldi"), "method"), (dict(oversample=0.5), "oversample"),
-                     (dict(complement="static"), "complement")):
+                     (dict(complement="static"), "complement"), (dict(enrich=1.5), "enrich")):
         with pytest.raises(ValueError, match=name):
             fast.reduced_operator(m, modes=4, **kw)
 
