@@ -279,7 +279,7 @@ class DAAFluid:
             xi0 = x0 - st["xii_end"]                            # xi_s at t (incident part kept from t)
             for j in range(k):                                  # k analytic incident samples, O(m) each
                 s = (j + 1) / k
-                xi_i = self._incident(t + s * dt)[2]            # the last one is the step end's
+                xi_i = self._incident_displacement(t + s * dt)  # the last one is the step end's
                 xs = x1 if j == k - 1 else _hermite(s, dt, x0, v0, x1, vn)
                 xi1 = xs - xi_i
                 um[j] = (xi1 - xi0) / (dt / k)                  # exact mean of u_s over the sub-step
@@ -287,7 +287,7 @@ class DAAFluid:
                 xi0 = xi1
             order.advance(st, um, xim, h)
         else:
-            xi_i = self._incident(t + dt)[2]
+            xi_i = self._incident_displacement(t + dt)
         # output: the incident field's mean over the step centred on its end, [t + dt/2, t + 3 dt/2]
         # (exact increments of its time integrals): second order at t + dt where it is smooth, and a
         # structure that takes its load linearly over the step between these values receives the
@@ -322,6 +322,12 @@ class DAAFluid:
         if self._sampler is None:
             self._sampler = self.wave.normal_sampler(self.centroids, self.normals)
         return self._sampler(tau)
+
+    def _incident_displacement(self, tau):
+        """xi_i.n at the centroids at time tau (m), ``_incident(tau)[2]`` alone."""
+        if self._sampler is None:
+            self._sampler = self.wave.normal_sampler(self.centroids, self.normals)
+        return self._sampler.displacement(tau)
 
     def _set_outputs(self, p_inc, p_sca):
         self.p_inc = np.asarray(p_inc, float).copy()

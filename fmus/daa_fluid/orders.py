@@ -47,14 +47,25 @@ class _Oscillator:
         e = np.exp(-sigma * h)
         self.cos, self.sin = e * np.cos(wd * h), e * np.sin(wd * h) / wd
         self.sigma, self.w2, self.h = sigma, omega**2, h
+        self._hw2, self._2sigma = h * self.w2, 2.0 * sigma
 
     def step(self, y, yd, f0, f1):
-        g = (f1 - f0) / (self.h * self.w2)                # particular solution a + g tau
-        a = (f0 - 2.0 * self.sigma * g) / self.w2
-        e0, ed0 = y - a, yd - g
+        g = (f1 - f0) / self._hw2                         # particular solution a + g tau
+        a = (f0 - self._2sigma * g) / self.w2
+        e1, ed1 = self._free(y - a, yd - g)
+        return e1 + a + g * self.h, ed1 + g
+
+    def step_constant(self, y, yd, f):
+        """``step(y, yd, f, f)``, bit for bit for finite f (its g = 0 terms left out)."""
+        a = f / self.w2
+        e1, ed1 = self._free(y - a, yd)
+        return e1 + a + 0.0, ed1 + 0.0
+
+    def _free(self, e0, ed0):
+        """The free oscillation over h from the deviation (e0, ed0) from the particular solution."""
         e1 = self.cos * e0 + self.sin * (ed0 + self.sigma * e0)
         ed1 = self.cos * ed0 - self.sin * (self.w2 * e0 + self.sigma * ed0)
-        return e1 + a + g * self.h, ed1 + g
+        return e1, ed1
 
 
 class Order:
@@ -227,10 +238,11 @@ class DAA2(_PsiOrder):
         f = self.f
         c = f.c
         osc = self.basis.coefficients((self.name, tag), h, lambda: _Oscillator(0.5 * c / lam, c / lam, h))
-        F = -f.rho * c**3 / lam**2 * U
+        gain = self.basis.coefficients((self.name, tag, "gain"), h, lambda: -f.rho * c**3 / lam**2)
+        F = gain * U
         y, yd = st[keys[0]], st[keys[1]]
         for j in range(U.shape[0]):
-            y, yd = osc.step(y, yd, F[j], F[j])
+            y, yd = osc.step_constant(y, yd, F[j])
         st[keys[0]], st[keys[1]] = y, yd
 
 

@@ -51,6 +51,8 @@ def finite(name, v, *, unit="") -> float:
 
 def positive(name, v, *, unit="", allow_inf=False) -> float:
     """A real number > 0, finite (or +inf with ``allow_inf``)."""
+    if type(v) is float and v > 0.0 and (v < math.inf or allow_inf):
+        return v                        # the common case, without building the message
     want = f"a {'' if allow_inf else 'finite '}number > 0{_in(unit)}"
     x = _real(name, v, want)
     if not (x > 0.0 and (math.isfinite(x) or (allow_inf and x == math.inf))):
@@ -130,6 +132,7 @@ def field(name, a, shape: tuple, what: str = "values") -> np.ndarray:
     if a.shape != tuple(shape):
         dims = ", ".join(map(str, shape)) + ("," if len(shape) == 1 else "")
         raise InvalidValue(name, f"expected a ({dims}) array of {what}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    # a finite sum has finite terms (NaN and inf propagate); an overflowing one is looked at again
+    if not (math.isfinite(a.sum()) or np.all(np.isfinite(a))):
         raise InvalidValue(name, "contains non-finite values")
     return a

@@ -85,9 +85,27 @@ class _Exponential:
         self.P, self.theta = P, theta
 
     def values(self, s, P, theta):
+        return self.bind(P, theta).values(s)
+
+    def bind(self, P, theta):
+        """The history at fixed points of amplitude P and decay theta: ``values(s)`` (f, F1, F2)
+        and ``first(s)`` (F1 alone), with what depends on the points only worked out once."""
+        return _BoundExponential(P, theta)
+
+
+class _BoundExponential:
+    """_Exponential at fixed points: P (m,), theta (m,), and P theta kept."""
+
+    def __init__(self, P, theta):
+        self.P, self.theta = P, theta
+        self.step = bool(np.all(np.isinf(theta)))
+        self.Ptheta = None if self.step else P * theta
+
+    def values(self, s):
         on = s >= 0.0
         sp = np.where(on, s, 0.0)
-        if np.all(np.isinf(theta)):
+        P, theta = self.P, self.theta
+        if self.step:
             f = P * np.ones_like(sp)
             F1 = P * sp
             F2 = 0.5 * P * sp**2
@@ -95,10 +113,16 @@ class _Exponential:
             x = sp / theta
             em1 = -np.expm1(-x)                     # 1 - exp(-s/theta), accurate for small s
             f = P * np.exp(-x)
-            F1 = P * theta * em1
-            F2 = P * theta * (sp - theta * em1)
-        z = np.zeros_like(sp)
-        return np.where(on, f, z), np.where(on, F1, z), np.where(on, F2, z)
+            F1 = self.Ptheta * em1
+            F2 = self.Ptheta * (sp - theta * em1)
+        return np.where(on, f, 0.0), np.where(on, F1, 0.0), np.where(on, F2, 0.0)
+
+    def first(self, s):
+        """F1 = int_0^s f ds' alone (zero before arrival), as ``values(s)[1]``."""
+        on = s >= 0.0
+        sp = np.where(on, s, 0.0)
+        F1 = self.P * sp if self.step else self.Ptheta * -np.expm1(-(sp / self.theta))
+        return np.where(on, F1, 0.0)
 
 
 class _Table:
@@ -133,6 +157,23 @@ class _Table:
         on = s >= t[0]
         z = np.zeros_like(s)
         return P * np.where(on, f, z), P * np.where(on, F1, z), P * np.where(on, F2, z)
+
+    def bind(self, P, theta):
+        """The history at fixed points (``_Exponential.bind``'s interface)."""
+        return _Bound(self, P, theta)
+
+
+class _Bound:
+    """A history's ``values(s, P, theta)`` at fixed P, theta: ``values(s)``, ``first(s)`` (F1)."""
+
+    def __init__(self, history, P, theta):
+        self.history, self.P, self.theta = history, P, theta
+
+    def values(self, s):
+        return self.history.values(s, self.P, self.theta)
+
+    def first(self, s):
+        return self.values(s)[1]
 
 
 class IncidentWave:
@@ -311,8 +352,9 @@ class IncidentWave:
         """Fast repeated sampling at fixed points: returns ``sample(t) -> (p, u.n, d.n)`` for points
         x (m, 3) and unit normals n (m, 3), equal to ``sample`` dotted with n; ``sample.impulse(t)``
         is the pressure's time integral int p dt up to t (Pa s), ``sample.integrals(t)`` that and d.n
-        in one pass. Arrival times, amplitudes
-        and direction cosines (also of the free-surface image) are computed once."""
+        in one pass, ``sample.displacement(t)`` d.n alone. Arrival times, amplitudes, direction
+        cosines (also of the free-surface image) and the histories' constant factors are computed
+        once."""
         x = _points(x)
         n = np.asarray(n, dtype=float)
         if n.shape != x.shape:
@@ -331,11 +373,12 @@ class IncidentWave:
             after = self.afterflow and R is not None
             parts.append((self.arrival_time(xs), P, th, sign * en, sign, None if not after else R))
         rc, rho, hist = self.rho * self.c, self.rho, self.history
+        parts = [(ta, hist.bind(P, th), en, sign, R) for ta, P, th, en, sign, R in parts]
 
         def sample(t):
             p = un = dn = 0.0
-            for ta, P, th, en, sign, R in parts:
-                f, F1, F2 = hist.values(float(t) - ta, P, th)
+            for ta, h, en, sign, R in parts:
+                f, F1, F2 = h.values(float(t) - ta)
                 speed, disp = f / rc, F1 / rc
                 if R is not None:
                     speed = speed + F1 / (rho * R)
@@ -345,24 +388,41 @@ class IncidentWave:
                 dn = dn + en * disp
             return p, un, dn
 
+        def displacement(t):
+            """d.n alone (m), as ``sample(t)[2]`` (a plane front needs no pressure nor F2)."""
+            dn = 0.0
+            for ta, h, en, sign, R in parts:
+                if R is None:
+                    disp = h.first(float(t) - ta) / rc
+                else:
+                    _, F1, F2 = h.values(float(t) - ta)
+                    disp = F1 / rc + F2 / (rho * R)
+                dn = dn + en * disp
+            return dn
+
         def impulse(t):
             """int p dt (Pa s) from before the arrival to t, at every point (exact)."""
             out = 0.0
-            for ta, P, th, en, sign, R in parts:
-                out = out + sign * hist.values(float(t) - ta, P, th)[1]
+            for ta, h, en, sign, R in parts:
+                out = out + sign * h.first(float(t) - ta)
             return out
 
         def integrals(t):
             """(int p dt (Pa s), int u.n dt (m)) from before the arrival to t, at every point (exact;
             the second is ``sample``'s d.n)."""
             imp = dn = 0.0
-            for ta, P, th, en, sign, R in parts:
-                f, F1, F2 = hist.values(float(t) - ta, P, th)
-                disp = F1 / rc if R is None else F1 / rc + F2 / (rho * R)
+            for ta, h, en, sign, R in parts:
+                if R is None:
+                    F1 = h.first(float(t) - ta)
+                    disp = F1 / rc
+                else:
+                    _, F1, F2 = h.values(float(t) - ta)
+                    disp = F1 / rc + F2 / (rho * R)
                 imp = imp + sign * F1
                 dn = dn + en * disp
             return imp, dn
 
+        sample.displacement = displacement
         sample.impulse = impulse
         sample.integrals = integrals
         return sample
@@ -392,6 +452,7 @@ class IncidentWave:
             f = fields(t)
             return f[3], f[2]
 
+        sample.displacement = lambda t: fields(t)[2]
         sample.impulse = lambda t: fields(t)[3]
         sample.integrals = integrals
         return sample
@@ -433,7 +494,7 @@ class IncidentWave:
             return self.bubble.field(x, t - self.t_detonation)[:3]
         P, th, e, R = self._amplitude(x)
         s = t - self.arrival_time(x)
-        f, F1, F2 = self.history.values(s, P, th)
+        f, F1, F2 = self.history.bind(P, th).values(s)
         speed = f / (self.rho * self.c)
         disp = F1 / (self.rho * self.c)
         if self.afterflow and R is not None:
