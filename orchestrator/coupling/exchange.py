@@ -98,7 +98,6 @@ class MotionMap:
         self.fused = self.normal_inputs and fused
         if self.fused:
             self._N_sf = maps.normal_motion_operator(nf)
-            self._uv_s = np.zeros((3 * structure.n, 2))
             self._uvn_f = np.zeros((n, 2))
         self.u_s = self.v_s = None
         self._U_end = np.zeros_like(self.current()[0])   # scratch of send_end_state
@@ -108,10 +107,11 @@ class MotionMap:
         tic = time.perf_counter()
         self.u_s, self.v_s = self.structure.get_many(("u", "v"))
         t1 = time.perf_counter()
-        if self.fused:          # (un, vn) at the elements, into _uvn_f
-            self._uv_s[:, 0] = self.u_s.reshape(-1)
-            self._uv_s[:, 1] = self.v_s.reshape(-1)
-            self._uvn_f[...] = self._N_sf @ self._uv_s
+        if self.fused:          # (un, vn) at the elements, into _uvn_f: one sparse product per
+            # vector (scipy's product of a CSR matrix with a block of two vectors is several
+            # times slower than two products with one, with the same sums in the same order)
+            self._uvn_f[:, 0] = self._N_sf @ self.u_s.reshape(-1)
+            self._uvn_f[:, 1] = self._N_sf @ self.v_s.reshape(-1)
         else:
             self.maps.motion(self.u_s, out=self.u_f_new)
             self.maps.motion(self.v_s, out=self.v_f_new)

@@ -287,6 +287,25 @@ class Unit:
                 ctypes.memmove(buf.ctypes.data, address, size)
         return [self.fields[n] if n in mem else self.get(n) for n in names]
 
+    def get_reals(self, names: tuple) -> list[np.ndarray]:
+        """Read several fields into their buffers (returned, in order), the ones that travel as
+        Real variables in a single ``fmi2GetReal`` call (e.g. a unit's scalar energies)."""
+        hit = self._groups.get((names, "reals"))
+        if hit is None:
+            real = tuple(n for n in names if self.channel(n) == "real")
+            vrs = [vr for n in real for vr in self._vr[n]]
+            hit = self._groups[(names, "reals")] = (real, (ctypes.c_uint * len(vrs))(*vrs), np.zeros(len(vrs)))
+        real, vrs, out = hit
+        if real:
+            self._fmu.fmi2GetReal(self._fmu.component, vrs, len(vrs),
+                                  out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+            k = 0
+            for name in real:
+                buf = self.fields[name].reshape(-1)
+                buf[...] = out[k:k + buf.size]
+                k += buf.size
+        return [self.fields[n] if n in real else self.get(n) for n in names]
+
     def set_many(self, values: dict) -> None:
         """Set several fields, the ones with memory channels in a single ``fmi2SetInteger`` call."""
         mem, vrs, ints = self._group(tuple(values), "input")

@@ -49,6 +49,10 @@ class DivergenceMonitor:
         self.factor = validate.positive("energy_factor", energy_factor)
         self.scalars = [(s, "structure", e) for e in ENERGY_S if s.has(e)] + \
                        [(f, "fluid", e) for e in ENERGY_F if f.has(e)]
+        #: per unit, its side and the names of its scalars (read in one call per unit)
+        self._groups = [(u, side, tuple(e for uu, _, e in self.scalars if uu is u))
+                        for u, side in ((s, "structure"), (f, "fluid"))
+                        if any(uu is u for uu, _, _ in self.scalars)]
         self.stored = [f"structure/{e}" for e in STORED if s.has(e)]
         self.impedance = None
         if f.has("p_inc") and f.has("rho") and f.has("c"):
@@ -85,29 +89,27 @@ class DivergenceMonitor:
 
     def read(self) -> dict[str, float]:
         """Read the units' scalar energies into ``energies`` (J)."""
-        self.energies = {f"{side}/{e}": float(unit.get(e)[0]) for unit, side, e in self.scalars}
+        energies = {}
+        for unit, side, names in self._groups:
+            for e, value in zip(names, unit.get_reals(names)):
+                energies[f"{side}/{e}"] = float(value[0])
+        self.energies = energies            # in the order of ``scalars``
         return self.energies
 
     def check(self, master, step: int, dt: float) -> None:
         """Raise DivergenceError if the state after communication step ``step`` is bad."""
-        where = f"at step {step} (t = {master.t:.9g} s)"
-        first, second = ((master.fluid, master.structure) if master.scheme.fluid_first
-                         else (master.structure, master.fluid))
-        # blame the unit that stepped first if its outputs are bad (its inputs were finite)
-        fields = {master.fluid: (("p", master.p_f),), master.structure: (("u", master.u_s), ("v", master.v_s))}
-        for unit in (first, second):
-            for name, a in fields[unit]:
-                if not np.all(np.isfinite(a)):
-                    k = int(np.flatnonzero(~np.isfinite(a.reshape(len(a), -1)).any(axis=1))[0])
-                    raise DivergenceError(f"{unit.label}: output {name} is not finite (NaN/inf) "
-                                          f"{where}, first at point/element {k}")
-        for key, value in self.read().items():
-            if not math.isfinite(value):
-                unit = master.structure if key.startswith("structure/") else master.fluid
-                raise DivergenceError(f"{unit.label}: output {key.split('/')[1]} is not finite "
-                                      f"({value}) {where}")
-        if not math.isfinite(master.work_interface):
-            raise DivergenceError(f"the interface work is not finite {where}")
+        # the fast test first: a finite sum has finite terms (NaN and inf propagate); an
+        # overflowing one is looked at value by value
+        if not all(math.isfinite(a.sum()) for a in (master.p_f, master.u_s, master.v_s)):
+            self._check_fields(master, step)
+        energies = self.read()
+        if not (all(map(math.isfinite, energies.values())) and math.isfinite(master.work_interface)):
+            for key, value in energies.items():
+                if not math.isfinite(value):
+                    unit = master.structure if key.startswith("structure/") else master.fluid
+                    raise DivergenceError(f"{unit.label}: output {key.split('/')[1]} is not finite "
+                                          f"({value}) {_where(master, step)}")
+            raise DivergenceError(f"the interface work is not finite {_where(master, step)}")
         self.work_max = max(self.work_max, abs(master.work_interface))
         if self.impedance is not None:
             q = self._incident_power(master)
@@ -115,7 +117,7 @@ class DivergenceMonitor:
             self._q_prev = q
         if not self.stored:
             return
-        stored = sum(self.energies[k] for k in self.stored)
+        stored = sum(energies[k] for k in self.stored)
         if self.impedance is not None:
             bound, what = self.W_inc, "the incident energy that has reached the wetted surface"
         else:
@@ -124,7 +126,24 @@ class DivergenceMonitor:
             self.max_ratio = max(self.max_ratio, stored / bound)
         if stored > self.factor * bound and stored > 0.0:
             raise DivergenceError(
-                f"{master.structure.label}: diverged {where}: its energy E_kin + E_int + E_plastic = "
-                f"{stored:.4g} J exceeds {self.factor:g} x {what} ({bound:.4g} J); the coupling "
-                "is probably beyond its stability limit (reduce [coupling] dt or use "
+                f"{master.structure.label}: diverged {_where(master, step)}: its energy E_kin + "
+                f"E_int + E_plastic = {stored:.4g} J exceeds {self.factor:g} x {what} ({bound:.4g} J); "
+                "the coupling is probably beyond its stability limit (reduce [coupling] dt or use "
                 "scheme = \"implicit\")")
+
+    def _check_fields(self, master, step: int) -> None:
+        """DivergenceError naming the first non-finite output field, blaming the unit that stepped
+        first if its outputs are bad (its inputs were finite)."""
+        first, second = ((master.fluid, master.structure) if master.scheme.fluid_first
+                         else (master.structure, master.fluid))
+        fields = {master.fluid: (("p", master.p_f),), master.structure: (("u", master.u_s), ("v", master.v_s))}
+        for unit in (first, second):
+            for name, a in fields[unit]:
+                if not np.all(np.isfinite(a)):
+                    k = int(np.flatnonzero(~np.isfinite(a.reshape(len(a), -1)).any(axis=1))[0])
+                    raise DivergenceError(f"{unit.label}: output {name} is not finite (NaN/inf) "
+                                          f"{_where(master, step)}, first at point/element {k}")
+
+
+def _where(master, step: int) -> str:
+    return f"at step {step} (t = {master.t:.9g} s)"

@@ -7,7 +7,9 @@ the end (also when the run fails or is interrupted).
 """
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -61,6 +63,26 @@ def check_stability(case: Case, master: Master) -> dict:
     return info
 
 
+#: BLAS threads while the units step: OpenBLAS's idle threads spin after each call (a mat-vec of
+#: the DAA fluid) and take the cores from the shell's numba threads; with one the default case's
+#: time loop runs faster and uses less CPU (docs/performance.md). The environment's own choice
+#: (``THREAD_VARS``) is kept.
+LOOP_BLAS_THREADS = 1
+THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def loop_threads():
+    """BLAS limited to ``LOOP_BLAS_THREADS`` inside (threadpoolctl), unless one of ``THREAD_VARS``
+    is set."""
+    if any(os.environ.get(k) for k in THREAD_VARS):
+        yield
+        return
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(LOOP_BLAS_THREADS, user_api="blas"):
+        yield
+
+
 def time_loop(case: Case, master: Master, monitor, recorder, ckpt, state: RunState, progress) -> None:
     """Step from the checkpoint (or the start) to the end, checking each step for divergence,
     recording every ``[output] every``-th and the last, checkpointing; a stop request (SIGINT,
@@ -75,19 +97,20 @@ def time_loop(case: Case, master: Master, monitor, recorder, ckpt, state: RunSta
     bar = _progress(n, case.name, progress)
     if bar is not None:
         bar.update(state.done)
-    for step in range(state.done + 1, n + 1):
-        dt = float(dts[step - 1])
-        master.step(dt)
-        monitor.check(master, step, dt)     # DivergenceError: the bad step is not recorded
-        state.done = step
-        if step % every == 0 or step == n:
-            recorder.record(step)
-        stop = worker.STOP.is_set()
-        ckpt.after_step(step, master, recorder.writer, case, stopping=stop)    # a stop can be resumed
-        if stop:
-            raise KeyboardInterrupt
-        if bar is not None:
-            bar.update(1)
+    with loop_threads():
+        for step in range(state.done + 1, n + 1):
+            dt = float(dts[step - 1])
+            master.step(dt)
+            monitor.check(master, step, dt)     # DivergenceError: the bad step is not recorded
+            state.done = step
+            if step % every == 0 or step == n:
+                recorder.record(step)
+            stop = worker.STOP.is_set()
+            ckpt.after_step(step, master, recorder.writer, case, stopping=stop)  # a stop can be resumed
+            if stop:
+                raise KeyboardInterrupt
+            if bar is not None:
+                bar.update(1)
     if bar is not None:
         bar.close()
 
