@@ -172,7 +172,7 @@ class UnitSlave(ChannelsMixin, LifecycleMixin, XmlMixin, Fmi2Slave):
         out = []
         for vec, nrm in (("u", "un"), ("v", "vn")):
             x = f[nrm].copy() if nrm in f else np.zeros(self.n_items())
-            if vec in f:
+            if vec in f and f[vec].any():     # a master sending un, vn leaves u, v at zero
                 x += np.einsum("ij,ij->i", f[vec], f["nc"])
             out.append(x)
         return out

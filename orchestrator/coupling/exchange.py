@@ -26,7 +26,14 @@ class LoadMap:
         self.f_s = np.zeros((structure.n, 3))
         self._g_s = -(As[:, None] * ns)        # structure force per unit pressure, m2
         self.p_f = None
-        self.load_force = None
+
+    @property
+    def load_force(self) -> np.ndarray | None:
+        """The total load (3,) N of the loads last mapped (None before the first), summed when
+        asked (the recorder's force balance), not at every step."""
+        if self.p_f is None:
+            return None
+        return self._g_s.T @ self.p_s if self.use_pressure else self.f_s.sum(axis=0)
 
     def current(self) -> np.ndarray:
         """The structure loads last mapped: p_s (n,) Pa or f_s (n, 3) N, whichever the structure takes."""
@@ -45,14 +52,11 @@ class LoadMap:
         t1 = time.perf_counter()
         if self.use_pressure:
             self.maps.pressure_to_structure(self.p_f, out=self.p_s)
-            self.load_force = self._g_s.T @ self.p_s
         elif self.loads == "conservative":
             self.maps.forces_to_structure(self.p_f, out=self.f_s)
-            self.load_force = self.f_s.sum(axis=0)
         else:  # consistent pressure applied as fixed-direction forces
             self.maps.pressure_to_structure(self.p_f, out=self.p_s)
             np.multiply(self._g_s, self.p_s[:, None], out=self.f_s)
-            self.load_force = self.f_s.sum(axis=0)
         t2 = time.perf_counter()
         self.timers.exchange += t1 - tic
         self.timers.mapping += t2 - t1

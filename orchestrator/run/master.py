@@ -44,8 +44,11 @@ def _numbers(obj) -> dict:
 
 
 def _restore(obj, state: dict, what: str) -> None:
-    """Put :func:`_numbers` back: arrays copied into the existing ones (some are exchange buffers)."""
+    """Put :func:`_numbers` back: arrays copied into the existing ones (some are exchange buffers);
+    a value the object now derives (a property, e.g. from an earlier version's state) is skipped."""
     for k, v in state.items():
+        if isinstance(getattr(type(obj), k, None), property):
+            continue
         cur = getattr(obj, k, None)
         if isinstance(v, np.ndarray) and isinstance(cur, np.ndarray):
             if cur.shape != v.shape:
