@@ -100,6 +100,9 @@ class _BoundExponential:
         self.P, self.theta = P, theta
         self.step = bool(np.all(np.isinf(theta)))
         self.Ptheta = None if self.step else P * theta
+        # for ``first``: -(s/theta) = s/(-theta) and P theta (-expm1) = (-P theta) expm1 exactly
+        self._neg_theta = -theta
+        self._neg_Ptheta = None if self.step else -self.Ptheta
 
     def values(self, s):
         on = s >= 0.0
@@ -118,11 +121,18 @@ class _BoundExponential:
         return np.where(on, f, 0.0), np.where(on, F1, 0.0), np.where(on, F2, 0.0)
 
     def first(self, s):
-        """F1 = int_0^s f ds' alone (zero before arrival), as ``values(s)[1]``."""
-        on = s >= 0.0
-        sp = np.where(on, s, 0.0)
-        F1 = self.P * sp if self.step else self.Ptheta * -np.expm1(-(sp / self.theta))
-        return np.where(on, F1, 0.0)
+        """F1 = int_0^s f ds' alone (zero before arrival), as ``values(s)[1]`` bit for bit; ``s``
+        (finite) is overwritten."""
+        off = s < 0.0
+        np.copyto(s, 0.0, where=off)
+        if self.step:
+            F1 = self.P * s
+        else:
+            F1 = np.divide(s, self._neg_theta, out=s)
+            np.expm1(F1, out=F1)
+            np.multiply(F1, self._neg_Ptheta, out=F1)
+        np.copyto(F1, 0.0, where=off)
+        return F1
 
 
 class _Table:

@@ -294,7 +294,8 @@ class Unit:
         if hit is None:
             real = tuple(n for n in names if self.channel(n) == "real")
             vrs = [vr for n in real for vr in self._vr[n]]
-            hit = self._groups[(names, "reals")] = (real, (ctypes.c_uint * len(vrs))(*vrs), np.zeros(len(vrs)))
+            hit = self._groups[(names, "reals")] = (real, (ctypes.c_uint * len(vrs))(*vrs),
+                                                    np.zeros(len(vrs)))
         real, vrs, out = hit
         if real:
             self._fmu.fmi2GetReal(self._fmu.component, vrs, len(vrs),
