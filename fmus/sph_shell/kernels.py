@@ -2,16 +2,20 @@
 section, the transposed scatter to the particles, the follower pressure forces and the particle
 updates.
 
-Sparse operators are CSR triples ``(indptr, indices, data)`` with int32 indices sorted per row;
-every product runs in parallel over its output rows (no atomics) and sums a row in index order,
-as scipy's CSR product does.  Conjugate forces of a stress point s are stored as F (2 ns, 6):
-row s = (F1, Fd1) conjugate to (gx1, dd1), row ns + s = (F2, Fd2) conjugate to (gx2, dd2), and
-Fs (ns, 3) conjugate to the interpolated director ds.  Strains E (ns, 8): membrane [e11, e22,
-2e12], bending [k11, k22, 2k12] (1/m), transverse shear [2e13, 2e23].  No array views are
-taken inside the parallel loops (their reference counts, shared by the threads, would cost more
-than the work).  Compiled on first use and cached next to this file (``__pycache__``, else
-numba's user cache); threads: numba's default, one per core (NUMBA_NUM_THREADS to change).
-Where numba is not installed, shell.py uses ``kernels_numpy.py`` instead (same functions).
+The MLS operators come as stencils: ``st = (indptr, cols, C)`` (CSR over the stress points, int32
+columns ascending per row, C (nnz, 3) the coefficients [G1 (1/m), G2 (1/m), N] of each stress
+point's particles, 0 where one operator lacks the entry) and its transpose ``stt = (indptr, rows,
+C)`` per particle (stress points ascending).  Every product runs in parallel over its output rows
+(no atomics) and sums in index order, as scipy's CSR product of each operator does.  Conjugate
+forces of a stress point s are stored as F (2 ns, 6): row s = (F1, Fd1) conjugate to (gx1, dd1),
+row ns + s = (F2, Fd2) conjugate to (gx2, dd2), and Fs (ns, 3) conjugate to the interpolated
+director ds.  Strains E (ns, 8): membrane [e11, e22, 2e12], bending [k11, k22, 2k12] (1/m),
+transverse shear [2e13, 2e23].  Arrays are read and written in the kernels' own loops: the
+helpers they call per point take scalars only (a numba call with array arguments, repeated per
+point, costs more than the point's arithmetic).  Compiled on first use and cached next to this
+file (``__pycache__``, else numba's user cache); threads: numba's default, one per core
+(NUMBA_NUM_THREADS to change).  Where numba is not installed, shell.py uses
+``kernels_numpy.py`` instead (same functions).
 """
 import contextlib
 import math
@@ -26,10 +30,6 @@ BACKEND = "numba"
 #: the kernels the shell calls release the GIL, so that another unit's Python (the fluid's, stepping
 #: at the same time under ``[coupling] sequence = "parallel"``) runs meanwhile
 _PAR = dict(cache=True, parallel=True, fastmath=False, nogil=True)
-# explicit signatures of the small helpers (one compilation each, whatever the caller's index
-# type: the parallel loops' indices are uint64, the serial ones int64); the per-point helpers
-# are called with int64 indices (np.int64(i)) for the same reason
-_CSR = "Tuple((int32[::1], int32[::1], float64[::1]))"
 
 #: below this many particles ``SPHShell.step`` runs the kernels on one thread: a sub-step is
 #: then too short for the fork-join of the threads to pay reliably, above all on a machine busy
@@ -52,45 +52,61 @@ def threads_for(n_particles):
         numba.set_num_threads(before)
 
 
-# ---------------------------------------------------------------------- per-point helpers
-@njit(f"UniTuple(float64, 3)({_CSR}, int64, float64[:, ::1])", cache=True)
-def _row(op, r, a):
-    """Row r of the CSR operator op applied to a (m, 3): three sums in index order.  (No
-    array views inside the parallel loops: their reference counts would be contended.)"""
-    indptr, indices, data = op
-    s0 = s1 = s2 = 0.0
-    for p in range(indptr[r], indptr[r + 1]):
-        j = indices[p]
-        c = data[p]
-        s0 += c * a[j, 0]
-        s1 += c * a[j, 1]
-        s2 += c * a[j, 2]
-    return s0, s1, s2
-
-
-@njit(f"UniTuple(float64, 6)({_CSR}, int64, float64[:, ::1])", cache=True)
-def _row6(op, r, a):
-    """Row r of the CSR operator op applied to a (m, 6): six sums in index order (unrolled, as
-    _row: the accumulators stay in registers)."""
-    indptr, indices, data = op
-    s0 = s1 = s2 = s3 = s4 = s5 = 0.0
-    for p in range(indptr[r], indptr[r + 1]):
-        j = indices[p]
-        c = data[p]
-        s0 += c * a[j, 0]
-        s1 += c * a[j, 1]
-        s2 += c * a[j, 2]
-        s3 += c * a[j, 3]
-        s4 += c * a[j, 4]
-        s5 += c * a[j, 5]
-    return s0, s1, s2, s3, s4, s5
+# ---------------------------------------------------------------------- scalar helpers
+@njit(cache=True)
+def _strains(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2, n0, n1, n2):
+    """The 8 strains (before the reference is subtracted) of tangents gx1 = a, gx2 = c, director
+    derivatives dd1 = b, dd2 = e and interpolated director ds = n."""
+    return (0.5 * (a0 * a0 + a1 * a1 + a2 * a2), 0.5 * (c0 * c0 + c1 * c1 + c2 * c2),
+            a0 * c0 + a1 * c1 + a2 * c2, a0 * b0 + a1 * b1 + a2 * b2, c0 * e0 + c1 * e1 + c2 * e2,
+            (a0 * e0 + a1 * e1 + a2 * e2) + (c0 * b0 + c1 * b1 + c2 * b2),
+            a0 * n0 + a1 * n1 + a2 * n2, c0 * n0 + c1 * n1 + c2 * n2)
 
 
 @njit(cache=True)
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+def _accelerations(fe0, fe1, fe2, fi0, fi1, fi2, me0, me1, me2, mi0, mi1, mi2, m, J, d0, d1, d2):
+    """(a, alpha) of a particle, 6 scalars: a = (f_ext - f_int)/m m/s², alpha = (m_ext - m_int)/J
+    rad/s² with its drilling part (along the director d) removed."""
+    a0, a1, a2 = (fe0 - fi0) / m, (fe1 - fi1) / m, (fe2 - fi2) / m
+    b0, b1, b2 = (me0 - mi0) / J, (me1 - mi1) / J, (me2 - mi2) / J
+    bd = b0 * d0 + b1 * d1 + b2 * d2
+    return a0, a1, a2, b0 - bd * d0, b1 - bd * d1, b2 - bd * d2
 
 
+@njit(cache=True)
+def _undrilled(w0, w1, w2, d0, d1, d2):
+    """w with its drilling part (along the director d) removed."""
+    wd = w0 * d0 + w1 * d1 + w2 * d2
+    return w0 - wd * d0, w1 - wd * d1, w2 - wd * d2
+
+
+@njit(cache=True)
+def _quaternion_step(qw, qx, qy, qz, tx, ty, tz):
+    """Normalized exp(θ/2) ⊗ q for the rotation vector θ = (tx, ty, tz) rad."""
+    th = math.sqrt(tx * tx + ty * ty + tz * tz)
+    half = 0.5 * th
+    s = 0.5 - th**2 / 48.0 if th < 1e-4 else math.sin(half) / th
+    pw, px, py, pz = math.cos(half), s * tx, s * ty, s * tz
+    w = pw * qw - (px * qx + py * qy + pz * qz)
+    x = pw * qx + qw * px + (py * qz - pz * qy)
+    y = pw * qy + qw * py + (pz * qx - px * qz)
+    z = pw * qz + qw * pz + (px * qy - py * qx)
+    nrm = math.sqrt(w * w + x * x + y * y + z * z)
+    return w / nrm, x / nrm, y / nrm, z / nrm
+
+
+@njit(cache=True)
+def _rotate(w, x, y, z, a0, a1, a2):
+    """Vector a rotated by the unit quaternion (w, x, y, z)."""
+    c0 = 2.0 * (y * a2 - z * a1)
+    c1 = 2.0 * (z * a0 - x * a2)
+    c2 = 2.0 * (x * a1 - y * a0)
+    return (a0 + w * c0 + (y * c2 - z * c1), a1 + w * c1 + (z * c0 - x * c2),
+            a2 + w * c2 + (x * c1 - y * c0))
+
+
+# ---------------------------------------------------------------------- helpers with arrays
+# (called once per stress point of a rarer branch, or per supported particle)
 @njit("UniTuple(float64, 3)(float64[:, :, ::1], int64, float64, float64, float64)", cache=True)
 def _mat3(A, k, a, b, c):
     """A[k] (3, 3) of a stack A (K, 3, 3) times (a, b, c)."""
@@ -109,76 +125,106 @@ def _mat34(A, k, j, a, b, c):
 
 
 @njit(cache=True)
-def _stress_point(s, g12, nop, xd, d, ref, E, moduli, R, w, wq, F, Fs):
-    """Stress point s of ``stress_points`` (one function: fewer, larger functions compile
-    faster); returns 1 if a strain is not finite, else 0."""
-    ns = ref.shape[0]
-    g1, g2 = _row6(g12, s, xd), _row6(g12, ns + s, xd)
-    gx1, dd1, gx2, dd2, ds = g1[:3], g1[3:], g2[:3], g2[3:], _row(nop, s, d)
-    e = (0.5 * _dot(gx1, gx1) - ref[s, 0], 0.5 * _dot(gx2, gx2) - ref[s, 1],
-         _dot(gx1, gx2) - ref[s, 2], _dot(gx1, dd1) - ref[s, 3], _dot(gx2, dd2) - ref[s, 4],
-         (_dot(gx1, dd2) + _dot(gx2, dd1)) - ref[s, 5], _dot(gx1, ds) - ref[s, 6],
-         _dot(gx2, ds) - ref[s, 7])
-    bad = 0
-    for k in range(8):
-        if E.shape[0] > 0:
-            E[s, k] = e[k]
-        if not math.isfinite(e[k]):
-            bad = 1
-    if F.shape[0] == 0:
-        return bad
-    ws, wqs = w[s], wq[s]                    # weighted resultants N (N), M (N·m), Q (N)
-    if R.shape[0] > 0:
-        N11, N22, N12, M11, M22, M12 = (R[s, 0] * ws, R[s, 1] * ws, R[s, 2] * ws, R[s, 3] * ws,
-                                        R[s, 4] * ws, R[s, 5] * ws)
-        Q1, Q2 = R[s, 6] * wqs, R[s, 7] * wqs
-    else:
-        AD, S, row, reg = moduli
-        k, r = row[s], reg[s]
-        N11, N22, N12 = _mat34(AD, k, 0, e[0], e[1], e[2])
-        M11, M22, M12 = _mat34(AD, k, 1, e[3], e[4], e[5])
-        if AD.shape[1] == 3:                 # membrane-bending coupling B of eccentric bars
-            b0, b1, b2 = _mat34(AD, k, 2, e[3], e[4], e[5])
-            c0, c1, c2 = _mat34(AD, k, 2, e[0], e[1], e[2])
-            N11, N22, N12, M11, M22, M12 = N11 + b0, N22 + b1, N12 + b2, M11 + c0, M22 + c1, M12 + c2
-        N11, N22, N12, M11, M22, M12 = N11 * ws, N22 * ws, N12 * ws, M11 * ws, M22 * ws, M12 * ws
-        Q1 = (S[r, 0, 0] * e[6] + S[r, 0, 1] * e[7]) * wqs
-        Q2 = (S[r, 1, 0] * e[6] + S[r, 1, 1] * e[7]) * wqs
-    for c in range(3):
-        F[s, c] = N11 * gx1[c] + N12 * gx2[c] + M11 * dd1[c] + M12 * dd2[c] + Q1 * ds[c]
-        F[s, 3 + c] = M11 * gx1[c] + M12 * gx2[c]
-        F[ns + s, c] = N12 * gx1[c] + N22 * gx2[c] + M12 * dd1[c] + M22 * dd2[c] + Q2 * ds[c]
-        F[ns + s, 3 + c] = M12 * gx1[c] + M22 * gx2[c]
-        Fs[s, c] = Q1 * gx1[c] + Q2 * gx2[c]
-    return 0
+def _elastic_resultants(AD, S, k, r, e0, e1, e2, e3, e4, e5, e6, e7):
+    """Resultants (N11, N22, N12 N/m, M11, M22, M12 N, Q1, Q2 N/m) of the elastic section moduli
+    AD[k] (nb, 3, 3) [A, D(, B)] and S[r] (2, 2) at the strains e: N = A ε (+ B κ), M = D κ
+    (+ B ε), Q = S γ."""
+    N11, N22, N12 = _mat34(AD, k, 0, e0, e1, e2)
+    M11, M22, M12 = _mat34(AD, k, 1, e3, e4, e5)
+    if AD.shape[1] == 3:                 # membrane-bending coupling B of eccentric bars
+        b0, b1, b2 = _mat34(AD, k, 2, e3, e4, e5)
+        c0, c1, c2 = _mat34(AD, k, 2, e0, e1, e2)
+        N11, N22, N12, M11, M22, M12 = N11 + b0, N22 + b1, N12 + b2, M11 + c0, M22 + c1, M12 + c2
+    return (N11, N22, N12, M11, M22, M12, S[r, 0, 0] * e6 + S[r, 0, 1] * e7,
+            S[r, 1, 0] * e6 + S[r, 1, 1] * e7)
 
 
+@njit(cache=True)
+def _support_projection(Pv, Pw, k, v0, v1, v2, w0, w1, w2):
+    """(v, w) projected by the support projectors Pv[k], Pw[k] (3, 3): 6 scalars."""
+    v0, v1, v2 = _mat3(Pv, k, v0, v1, v2)
+    w0, w1, w2 = _mat3(Pw, k, w0, w1, w2)
+    return v0, v1, v2, w0, w1, w2
+
+
+# ---------------------------------------------------------------------- stress-point kernels
 @njit(**_PAR)
-def stress_points(g12, nop, xd, d, ref, E, moduli, R, w, wq, F, Fs):
-    """Strains and conjugate forces of every stress point at xd = [x (m), d] (n, 6), d (n, 3).
+def stress_points(st, xd, ref, E, moduli, R, w, wq, F, Fs):
+    """Strains and conjugate forces of every stress point at xd = [x (m), d] (n, 6).
 
-    Kinematics: rows s and ns + s of [G1; G2] applied to xd, row s of N applied to d.  Strains
-    minus ref (ns, 8) into E (ns, 8), skipped if E is empty; forces F, Fs from the resultants
-    R (ns, 8) [N (N/m), M (N), Q (N/m)] weighted by w (ns,) m² (wq for Q), or, if R is empty,
-    from the elastic section moduli = (AD (K', nb, 3, 3) rows [A, D(, B)], S (K, 2, 2), row
-    (ns,), reg (ns,)) (N/m, N·m, N; N/m): stress point s takes AD[row[s]] (N = A ε + B κ,
-    M = D κ + B ε where nb = 3) and S[reg[s]]; skipped if F is empty.  Returns False if a
-    strain is not finite."""
+    Kinematics: the stencil st = (indptr, cols, C) applied to xd: [G1; G2] xd (tangents gx, director
+    derivatives dd) and N d (ds).  Strains minus ref (ns, 8) into E (ns, 8), skipped if E is empty;
+    forces F, Fs from the resultants R (ns, 8) [N (N/m), M (N), Q (N/m)] weighted by w (ns,) m² (wq
+    for Q), or, if R is empty, from the elastic section moduli = (AD (K', nb, 3, 3) rows [A, D(, B)],
+    S (K, 2, 2), row (ns,), reg (ns,)) (N/m, N·m, N; N/m): stress point s takes AD[row[s]] and
+    S[reg[s]]; skipped if F is empty.  Where F is empty, returns False if a strain is not
+    finite (True otherwise)."""
+    indptr, cols, C = st
+    ns, keep, forces, given = ref.shape[0], E.shape[0] > 0, F.shape[0] > 0, R.shape[0] > 0
+    AD, S, row, reg = moduli
     bad = 0
-    for s in prange(ref.shape[0]):
-        bad += _stress_point(np.int64(s), g12, nop, xd, d, ref, E, moduli, R, w, wq, F, Fs)
+    for s in prange(ns):
+        a0 = a1 = a2 = b0 = b1 = b2 = c0 = c1 = c2 = e0 = e1 = e2 = n0 = n1 = n2 = 0.0
+        for p in range(indptr[s], indptr[s + 1]):
+            j, g1, g2, gn = cols[p], C[p, 0], C[p, 1], C[p, 2]
+            x0, x1, x2, y0, y1, y2 = xd[j, 0], xd[j, 1], xd[j, 2], xd[j, 3], xd[j, 4], xd[j, 5]
+            a0, a1, a2, b0, b1, b2 = a0 + g1 * x0, a1 + g1 * x1, a2 + g1 * x2, b0 + g1 * y0, b1 + g1 * y1, b2 + g1 * y2
+            c0, c1, c2, e0, e1, e2 = c0 + g2 * x0, c1 + g2 * x1, c2 + g2 * x2, e0 + g2 * y0, e1 + g2 * y1, e2 + g2 * y2
+            n0, n1, n2 = n0 + gn * y0, n1 + gn * y1, n2 + gn * y2
+        k0, k1, k2, k3, k4, k5, k6, k7 = _strains(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2, n0, n1, n2)
+        k0, k1, k2, k3 = k0 - ref[s, 0], k1 - ref[s, 1], k2 - ref[s, 2], k3 - ref[s, 3]
+        k4, k5, k6, k7 = k4 - ref[s, 4], k5 - ref[s, 5], k6 - ref[s, 6], k7 - ref[s, 7]
+        if keep:
+            E[s, 0], E[s, 1], E[s, 2], E[s, 3] = k0, k1, k2, k3
+            E[s, 4], E[s, 5], E[s, 6], E[s, 7] = k4, k5, k6, k7
+        if not forces:
+            if not (math.isfinite(k0) and math.isfinite(k1) and math.isfinite(k2) and math.isfinite(k3)
+                    and math.isfinite(k4) and math.isfinite(k5) and math.isfinite(k6)
+                    and math.isfinite(k7)):
+                bad += 1
+            continue
+        if given:
+            N11, N22, N12, M11, M22, M12, Q1, Q2 = (R[s, 0], R[s, 1], R[s, 2], R[s, 3], R[s, 4],
+                                                    R[s, 5], R[s, 6], R[s, 7])
+        else:
+            N11, N22, N12, M11, M22, M12, Q1, Q2 = _elastic_resultants(
+                AD, S, np.int64(row[s]), np.int64(reg[s]), k0, k1, k2, k3, k4, k5, k6, k7)
+        ws, wqs = w[s], wq[s]                # weighted resultants N (N), M (N·m), Q (N)
+        N11, N22, N12, M11, M22, M12 = N11 * ws, N22 * ws, N12 * ws, M11 * ws, M22 * ws, M12 * ws
+        Q1, Q2 = Q1 * wqs, Q2 * wqs
+        t = ns + s
+        F[s, 0] = N11 * a0 + N12 * c0 + M11 * b0 + M12 * e0 + Q1 * n0
+        F[s, 1] = N11 * a1 + N12 * c1 + M11 * b1 + M12 * e1 + Q1 * n1
+        F[s, 2] = N11 * a2 + N12 * c2 + M11 * b2 + M12 * e2 + Q1 * n2
+        F[s, 3], F[s, 4], F[s, 5] = M11 * a0 + M12 * c0, M11 * a1 + M12 * c1, M11 * a2 + M12 * c2
+        F[t, 0] = N12 * a0 + N22 * c0 + M12 * b0 + M22 * e0 + Q2 * n0
+        F[t, 1] = N12 * a1 + N22 * c1 + M12 * b1 + M22 * e1 + Q2 * n1
+        F[t, 2] = N12 * a2 + N22 * c2 + M12 * b2 + M22 * e2 + Q2 * n2
+        F[t, 3], F[t, 4], F[t, 5] = M12 * a0 + M22 * c0, M12 * a1 + M22 * c1, M12 * a2 + M22 * c2
+        Fs[s, 0], Fs[s, 1], Fs[s, 2] = Q1 * a0 + Q2 * c0, Q1 * a1 + Q2 * c1, Q1 * a2 + Q2 * c2
     return bad == 0
 
 
 # ---------------------------------------------------------------------- particle kernels
 @njit(**_PAR)
-def particle_forces(g12t, nt, F, Fs, d, fh, gh, f, m):
+def particle_forces(stt, F, Fs, d, fh, gh, f, m):
     """f = [G1; G2]ᵀ F[:, :3] (+ fh) N and m = d × ([G1; G2]ᵀ F[:, 3:] + Nᵀ Fs (+ gh)) N·m per
-    particle; fh, gh (n, 3) extra forces / director forces, or empty."""
-    extra = fh.shape[0] > 0
+    particle, by the transposed stencil stt = (indptr, rows, C); fh, gh (n, 3) extra forces /
+    director forces, or empty.  The G1 terms are summed before the G2 terms (the column order of
+    [G1; G2]ᵀ)."""
+    indptr, rows, C = stt
+    ns, extra = Fs.shape[0], fh.shape[0] > 0
     for i in prange(f.shape[0]):
-        a0, a1, a2, a3, a4, a5 = _row6(g12t, i, F)
-        b0, b1, b2 = _row(nt, i, Fs)
+        a0 = a1 = a2 = a3 = a4 = a5 = b0 = b1 = b2 = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            s, g1, gn = rows[p], C[p, 0], C[p, 2]
+            a0, a1, a2 = a0 + g1 * F[s, 0], a1 + g1 * F[s, 1], a2 + g1 * F[s, 2]
+            a3, a4, a5 = a3 + g1 * F[s, 3], a4 + g1 * F[s, 4], a5 + g1 * F[s, 5]
+            b0, b1, b2 = b0 + gn * Fs[s, 0], b1 + gn * Fs[s, 1], b2 + gn * Fs[s, 2]
+        for p in range(indptr[i], indptr[i + 1]):
+            s, g2 = ns + rows[p], C[p, 1]
+            a0, a1, a2 = a0 + g2 * F[s, 0], a1 + g2 * F[s, 1], a2 + g2 * F[s, 2]
+            a3, a4, a5 = a3 + g2 * F[s, 3], a4 + g2 * F[s, 4], a5 + g2 * F[s, 5]
         g0, g1, g2 = a3 + b0, a4 + b1, a5 + b2
         if extra:
             a0, a1, a2 = a0 + fh[i, 0], a1 + fh[i, 1], a2 + fh[i, 2]
@@ -203,51 +249,15 @@ def follower_forces(x, cells, scatter, p, an, f):
         an[c, 0] = 0.5 * (ay * bz - az * by)
         an[c, 1] = 0.5 * (az * bx - ax * bz)
         an[c, 2] = 0.5 * (ax * by - ay * bx)
+    indptr, indices, data = scatter
     for i in prange(f.shape[0]):
-        s0, s1, s2 = _row(scatter, np.int64(i), an)
+        s0 = s1 = s2 = 0.0
+        for q in range(indptr[i], indptr[i + 1]):
+            j, c = indices[q], data[q]
+            s0, s1, s2 = s0 + c * an[j, 0], s1 + c * an[j, 1], s2 + c * an[j, 2]
         f[i, 0] = -p[i] * s0
         f[i, 1] = -p[i] * s1
         f[i, 2] = -p[i] * s2
-
-
-@njit(cache=True)
-def _constrain_i(i, v, w, d, slot, Pv, Pw):
-    """Drilling part of w[i] removed (w ⟂ d[i]), then the support projectors of particle i."""
-    wd = w[i, 0] * d[i, 0] + w[i, 1] * d[i, 1] + w[i, 2] * d[i, 2]
-    for c in range(3):
-        w[i, c] -= wd * d[i, c]
-    k = slot[i]
-    if k >= 0:
-        v0, v1, v2 = _mat3(Pv, k, v[i, 0], v[i, 1], v[i, 2])
-        w0, w1, w2 = _mat3(Pw, k, w[i, 0], w[i, 1], w[i, 2])
-        v[i, 0], v[i, 1], v[i, 2] = v0, v1, v2
-        w[i, 0], w[i, 1], w[i, 2] = w0, w1, w2
-
-
-@njit(cache=True)
-def _quaternion_step(q, i, tx, ty, tz):
-    """Normalized exp(θ/2) ⊗ q[i] for the rotation vector θ = (tx, ty, tz) rad."""
-    th = math.sqrt(tx * tx + ty * ty + tz * tz)
-    half = 0.5 * th
-    s = 0.5 - th**2 / 48.0 if th < 1e-4 else math.sin(half) / th
-    pw, px, py, pz = math.cos(half), s * tx, s * ty, s * tz
-    qw, qx, qy, qz = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-    w = pw * qw - (px * qx + py * qy + pz * qz)
-    x = pw * qx + qw * px + (py * qz - pz * qy)
-    y = pw * qy + qw * py + (pz * qx - px * qz)
-    z = pw * qz + qw * pz + (px * qy - py * qx)
-    nrm = math.sqrt(w * w + x * x + y * y + z * z)
-    return w / nrm, x / nrm, y / nrm, z / nrm
-
-
-@njit(cache=True)
-def _rotate(w, x, y, z, a):
-    """Vector a (3-tuple) rotated by the unit quaternion (w, x, y, z)."""
-    c0 = 2.0 * (y * a[2] - z * a[1])
-    c1 = 2.0 * (z * a[0] - x * a[2])
-    c2 = 2.0 * (x * a[1] - y * a[0])
-    return (a[0] + w * c0 + (y * c2 - z * c1), a[1] + w * c1 + (z * c0 - x * c2),
-            a[2] + w * c2 + (x * c1 - y * c0))
 
 
 @njit(cache=True, nogil=True)
@@ -255,41 +265,11 @@ def constrain(v, w, d, slot, Pv, Pw):
     """In place: w ⟂ d, then v, w projected on the supports (slot (n,) index into Pv, Pw
     (k, 3, 3) or -1)."""
     for i in range(v.shape[0]):
-        _constrain_i(i, v, w, d, slot, Pv, Pw)
-
-
-@njit(cache=True)
-def _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d):
-    """(a, alpha) of particle i, 3-tuples: a = (f_ext - f_int)/mass m/s², alpha = (m_ext -
-    m_int)/inertia rad/s² with its drilling part (along d[i]) removed."""
-    m, J = mass[i], inertia[i]
-    a0, a1, a2 = ((f_ext[i, 0] - f_int[i, 0]) / m, (f_ext[i, 1] - f_int[i, 1]) / m,
-                  (f_ext[i, 2] - f_int[i, 2]) / m)
-    b0, b1, b2 = ((m_ext[i, 0] - m_int[i, 0]) / J, (m_ext[i, 1] - m_int[i, 1]) / J,
-                  (m_ext[i, 2] - m_int[i, 2]) / J)
-    bd = b0 * d[i, 0] + b1 * d[i, 1] + b2 * d[i, 2]
-    return (a0, a1, a2), (b0 - bd * d[i, 0], b1 - bd * d[i, 1], b2 - bd * d[i, 2])
-
-
-@njit(cache=True)
-def _predict_i(i, h, c, v, omega, f_ext, f_int, m_ext, m_int, mass, inertia, x, q, d, D, slot,
-               Pv, Pw, vh, wh, x1, q1, d1):
-    """Particle i of ``predict``."""
-    hh = 0.5 * h
-    a, alpha = _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d)
-    for k in range(3):
-        if c > 0.0:
-            vh[i, k] = v[i, k] * (1.0 - c * hh) + hh * a[k]
-            wh[i, k] = omega[i, k] * (1.0 - c * hh) + hh * alpha[k]
-        else:
-            vh[i, k] = hh * a[k] + v[i, k]
-            wh[i, k] = hh * alpha[k] + omega[i, k]
-    _constrain_i(i, vh, wh, d, slot, Pv, Pw)
-    for k in range(3):
-        x1[i, k] = x[i, k] + h * vh[i, k]
-    qw, qx, qy, qz = _quaternion_step(q, i, h * wh[i, 0], h * wh[i, 1], h * wh[i, 2])
-    q1[i, 0], q1[i, 1], q1[i, 2], q1[i, 3] = qw, qx, qy, qz
-    d1[i, 0], d1[i, 1], d1[i, 2] = _rotate(qw, qx, qy, qz, (D[i, 0], D[i, 1], D[i, 2]))
+        w[i, 0], w[i, 1], w[i, 2] = _undrilled(w[i, 0], w[i, 1], w[i, 2], d[i, 0], d[i, 1], d[i, 2])
+        k = slot[i]
+        if k >= 0:
+            v[i, 0], v[i, 1], v[i, 2], w[i, 0], w[i, 1], w[i, 2] = _support_projection(
+                Pv, Pw, np.int64(k), v[i, 0], v[i, 1], v[i, 2], w[i, 0], w[i, 1], w[i, 2])
 
 
 @njit(**_PAR)
@@ -298,30 +278,28 @@ def predict(h, c, v, omega, f_ext, f_int, m_ext, m_int, mass, inertia, x, q, d, 
     """First half of a central-difference step of length h s with damping c 1/s: accelerations
     from the forces (N, N·m) at the current state, half-step velocities vh, wh (constrained on
     the current d), positions x1, quaternions q1, directors d1 = q1 D."""
-    for i in prange(v.shape[0]):
-        _predict_i(np.int64(i), h, c, v, omega, f_ext, f_int, m_ext, m_int, mass, inertia, x, q,
-                   d, D, slot, Pv, Pw, vh, wh, x1, q1, d1)
-
-
-@njit(cache=True)
-def _correct_i(i, h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv, Pw,
-               f_ext0, f_int0, m_int0, v, w):
-    """Particle i of ``correct``; returns its (internal, external, damping) work terms."""
     hh = 0.5 * h
-    a, alpha = _accelerations_i(i, f_ext, f_int, m_ext, m_int, mass, inertia, d)
-    pi = pe = pd = 0.0
-    for k in range(3):
-        v[i, k] = hh * a[k] + vh[i, k]
-        w[i, k] = hh * alpha[k] + wh[i, k]
+    keep = 1.0 - c * hh
+    for i in prange(v.shape[0]):
+        a0, a1, a2, b0, b1, b2 = _accelerations(
+            f_ext[i, 0], f_ext[i, 1], f_ext[i, 2], f_int[i, 0], f_int[i, 1], f_int[i, 2],
+            m_ext[i, 0], m_ext[i, 1], m_ext[i, 2], m_int[i, 0], m_int[i, 1], m_int[i, 2],
+            mass[i], inertia[i], d[i, 0], d[i, 1], d[i, 2])
         if c > 0.0:
-            v[i, k] /= 1.0 + c * hh
-            w[i, k] /= 1.0 + c * hh
-        dx, th = h * vh[i, k], h * wh[i, k]
-        pi += (f_int0[i, k] + f_int[i, k]) * dx + (m_int0[i, k] + m_int[i, k]) * th
-        pe += 0.5 * (f_ext0[i, k] + f_ext[i, k]) * dx + m_ext[i, k] * th
-        pd += mass[i] * vh[i, k] ** 2 + inertia[i] * wh[i, k] ** 2
-    _constrain_i(i, v, w, d, slot, Pv, Pw)
-    return 0.5 * pi, pe, pd
+            v0, v1, v2 = v[i, 0] * keep + hh * a0, v[i, 1] * keep + hh * a1, v[i, 2] * keep + hh * a2
+            w0, w1, w2 = (omega[i, 0] * keep + hh * b0, omega[i, 1] * keep + hh * b1,
+                          omega[i, 2] * keep + hh * b2)
+        else:
+            v0, v1, v2 = hh * a0 + v[i, 0], hh * a1 + v[i, 1], hh * a2 + v[i, 2]
+            w0, w1, w2 = hh * b0 + omega[i, 0], hh * b1 + omega[i, 1], hh * b2 + omega[i, 2]
+        w0, w1, w2 = _undrilled(w0, w1, w2, d[i, 0], d[i, 1], d[i, 2])
+        if slot[i] >= 0:
+            v0, v1, v2, w0, w1, w2 = _support_projection(Pv, Pw, np.int64(slot[i]), v0, v1, v2, w0, w1, w2)
+        vh[i, 0], vh[i, 1], vh[i, 2], wh[i, 0], wh[i, 1], wh[i, 2] = v0, v1, v2, w0, w1, w2
+        x1[i, 0], x1[i, 1], x1[i, 2] = x[i, 0] + h * v0, x[i, 1] + h * v1, x[i, 2] + h * v2
+        qw, qx, qy, qz = _quaternion_step(q[i, 0], q[i, 1], q[i, 2], q[i, 3], h * w0, h * w1, h * w2)
+        q1[i, 0], q1[i, 1], q1[i, 2], q1[i, 3] = qw, qx, qy, qz
+        d1[i, 0], d1[i, 1], d1[i, 2] = _rotate(qw, qx, qy, qz, D[i, 0], D[i, 1], D[i, 2])
 
 
 @njit(**_PAR)
@@ -331,11 +309,27 @@ def correct(h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv
     (damped, constrained on the new d).  Returns the work increments (J) of the step:
     internal and external (trapezoidal in the old f_ext0, f_int0, m_int0 and new forces,
     m_ext held) and the damping sum Σ (m vh² + J wh²) (times c h by the caller)."""
+    hh = 0.5 * h
     wi = we = wd = 0.0
     for i in prange(v.shape[0]):
-        pi, pe, pd = _correct_i(np.int64(i), h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass,
-                                inertia, d, slot, Pv, Pw, f_ext0, f_int0, m_int0, v, w)
-        wi += pi
+        acc = _accelerations(f_ext[i, 0], f_ext[i, 1], f_ext[i, 2], f_int[i, 0], f_int[i, 1],
+                             f_int[i, 2], m_ext[i, 0], m_ext[i, 1], m_ext[i, 2], m_int[i, 0],
+                             m_int[i, 1], m_int[i, 2], mass[i], inertia[i], d[i, 0], d[i, 1], d[i, 2])
+        pi = pe = pd = 0.0
+        for k in range(3):
+            vk, wk = hh * acc[k] + vh[i, k], hh * acc[3 + k] + wh[i, k]
+            if c > 0.0:
+                vk, wk = vk / (1.0 + c * hh), wk / (1.0 + c * hh)
+            v[i, k], w[i, k] = vk, wk
+            dx, th = h * vh[i, k], h * wh[i, k]
+            pi += (f_int0[i, k] + f_int[i, k]) * dx + (m_int0[i, k] + m_int[i, k]) * th
+            pe += 0.5 * (f_ext0[i, k] + f_ext[i, k]) * dx + m_ext[i, k] * th
+            pd += mass[i] * vh[i, k] ** 2 + inertia[i] * wh[i, k] ** 2
+        w[i, 0], w[i, 1], w[i, 2] = _undrilled(w[i, 0], w[i, 1], w[i, 2], d[i, 0], d[i, 1], d[i, 2])
+        if slot[i] >= 0:
+            v[i, 0], v[i, 1], v[i, 2], w[i, 0], w[i, 1], w[i, 2] = _support_projection(
+                Pv, Pw, np.int64(slot[i]), v[i, 0], v[i, 1], v[i, 2], w[i, 0], w[i, 1], w[i, 2])
+        wi += 0.5 * pi
         we += pe
         wd += pd
     return wi, we, wd

@@ -37,14 +37,21 @@ def _mat3(A, a0, a1, a2):
     return tuple(A[:, r, 0] * a0 + A[:, r, 1] * a1 + A[:, r, 2] * a2 for r in range(3))
 
 
-def stress_points(g12, nop, xd, d, ref, E, moduli, R, w, wq, F, Fs):
+def _operator(stencil, k, columns):
+    """Operator k (0: G1, 1: G2, 2: N) of a kernels' stencil (indptr, cols, C) as CSR with
+    ``columns`` columns (the stencil's explicit zeros kept: the kernels' summation order)."""
+    indptr, cols, C = stencil
+    return sp.csr_matrix((C[:, k], cols, indptr), shape=(len(indptr) - 1, columns))
+
+
+def stress_points(st, xd, ref, E, moduli, R, w, wq, F, Fs):
     """kernels.stress_points: strains minus ref into E (unless empty), conjugate forces F, Fs
     (unless empty) from the weighted resultants R or the elastic moduli; False if a strain is
     not finite (checked only when F is empty, as the kernel does)."""
-    ns = ref.shape[0]
-    G = _apply(g12, xd)
-    gx1, dd1, gx2, dd2 = G[:ns, :3], G[:ns, 3:], G[ns:, :3], G[ns:, 3:]
-    ds = _apply(nop, d)
+    n, ns = xd.shape[0], ref.shape[0]
+    g1, g2 = _operator(st, 0, n) @ xd, _operator(st, 1, n) @ xd
+    gx1, dd1, gx2, dd2 = g1[:, :3], g1[:, 3:], g2[:, :3], g2[:, 3:]
+    ds = _operator(st, 2, n) @ xd[:, 3:]
     e = np.column_stack([0.5 * _dot(gx1, gx1), 0.5 * _dot(gx2, gx2), _dot(gx1, gx2),
                          _dot(gx1, dd1), _dot(gx2, dd2), _dot(gx1, dd2) + _dot(gx2, dd1),
                          _dot(gx1, ds), _dot(gx2, ds)]) - ref
@@ -77,11 +84,16 @@ def stress_points(g12, nop, xd, d, ref, E, moduli, R, w, wq, F, Fs):
     return True
 
 
-def particle_forces(g12t, nt, F, Fs, d, fh, gh, f, m):
+def particle_forces(stt, F, Fs, d, fh, gh, f, m):
     """kernels.particle_forces: f = [G1; G2]ᵀ F[:, :3] (+ fh), m = d × ([G1; G2]ᵀ F[:, 3:] +
-    Nᵀ Fs (+ gh))."""
-    a = _apply(g12t, F)
-    g = a[:, 3:] + _apply(nt, Fs)
+    Nᵀ Fs (+ gh)), by the transposed stencil stt (the G1 terms summed before the G2 terms)."""
+    indptr, rows, C = stt
+    ns, r = Fs.shape[0], np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+    # [G1; G2]ᵀ with each row's G1 entries before its G2 entries (COO to CSR keeps a row's order)
+    GT = sp.csr_matrix((np.concatenate([C[:, 0], C[:, 1]]), (np.concatenate([r, r]),
+                        np.concatenate([rows, rows + ns]))), shape=(len(indptr) - 1, 2 * ns))
+    a = GT @ F
+    g = a[:, 3:] + _operator(stt, 2, ns) @ Fs
     f[...] = a[:, :3]
     if fh.shape[0] > 0:
         f += fh

@@ -51,6 +51,25 @@ def _csr32(A):
             np.ascontiguousarray(A.data, dtype=float))
 
 
+def _stencils(G1, G2, N):
+    """The kernels' stencils of the MLS operators G1, G2, N (ns, n) (kernels.py): (indptr, cols, C)
+    over the union of their patterns, columns ascending per stress point, C (nnz, 3) the three
+    coefficients (0 where an operator lacks the entry); and its transpose (indptr, rows, C) per
+    particle, stress points ascending. int32 indices."""
+    G1, G2, N = (sp.csr_matrix(M) for M in (G1, G2, N))
+    U = (abs(G1) + abs(G2) + abs(N)).tocsr()
+    U.eliminate_zeros()
+    U.sort_indices()
+    ns, n = U.shape
+    rows = np.repeat(np.arange(ns), np.diff(U.indptr))
+    cols = U.indices
+    C = np.column_stack([np.asarray(M[rows, cols], dtype=float).ravel() for M in (G1, G2, N)])
+    order = np.lexsort((rows, cols))
+    indptr_t = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
+    return ((U.indptr.astype(np.int32), cols.astype(np.int32), np.ascontiguousarray(C)),
+            (indptr_t.astype(np.int32), rows[order].astype(np.int32), np.ascontiguousarray(C[order])))
+
+
 def _dot3(a, b):
     """sum_c a[:, c] * b[:, c] over the 3 components of axis 1, summed in index order (as
     ``np.sum(a * b, axis=1)``, without its strided reduction)."""
@@ -184,10 +203,9 @@ class SPHShell:
         self.Gop = sp.vstack([ops["G1"], ops["G2"]]).tocsr()
         self.GopT = self.Gop.T.tocsr()
         self.NopT = self.Nop.T.tocsr()
-        # hot-path operators of the kernels (CSR arrays; transposes as their own CSR) and
-        # their work arrays: conjugate forces F (2 ns, 6), Fs (ns, 3)
-        self._ops = dict(g12=_csr32(self.Gop), nop=_csr32(self.Nop), g12t=_csr32(self.GopT),
-                         nt=_csr32(self.NopT))
+        # hot-path operators of the kernels (the stencils and their transposes) and their work
+        # arrays: conjugate forces F (2 ns, 6), Fs (ns, 3)
+        self._stencil, self._stencil_t = _stencils(ops["G1"], ops["G2"], ops["N"])
         self._F, self._Fs = np.empty((2 * ns, 6)), np.empty((ns, 3))
         self._mls = ops
         return spts, ops
@@ -258,10 +276,9 @@ class SPHShell:
 
     def _stress_points(self, x, d, E, R, F, Fs):
         """kernels.stress_points with this shell's operators, reference, moduli and weights."""
-        o = self._ops
-        x, d = _c(x), _c(d)
-        return kernels.stress_points(o["g12"], o["nop"], np.hstack([x, d]), d, self._ref, E,
-                                     self._moduli, R, self.stress_weight, self._wq, F, Fs)
+        xd = np.hstack([_c(x), _c(d)])
+        return kernels.stress_points(self._stencil, xd, self._ref, E, self._moduli, R,
+                                     self.stress_weight, self._wq, F, Fs)
 
     def strains(self, x=None, d=None):
         """Membrane (ns,3), bending (ns,3) 1/m, shear (ns,2) strains at the stress points (the
@@ -276,7 +293,7 @@ class SPHShell:
         sum(f_int·v + m_int·omega) for x' = v, d' = omega × d (kernels: stress-point forces,
         then their transposed scatter to the particles)."""
         x, d = _c(x), _c(d)
-        o, F, Fs, none = self._ops, self._F, self._Fs, np.empty((0, 8))
+        F, Fs, none = self._F, self._Fs, np.empty((0, 8))
         if self._elastic:
             if not self._stress_points(x, d, none, none, F, Fs):
                 self._law.resultants(*self.strains(x, d), state)   # raises the section's error
@@ -292,7 +309,7 @@ class SPHShell:
         if self._H is not None:
             fh, gh = (_c(a) for a in self._hourglass_forces(x - self.X, d - self.D))
         f, m = np.empty((self.n, 3)), np.empty((self.n, 3))
-        kernels.particle_forces(o["g12t"], o["nt"], F, Fs, d, fh, gh, f, m)
+        kernels.particle_forces(self._stencil_t, F, Fs, d, fh, gh, f, m)
         return f, m, new_state, dissip
 
     def _j2_resultants(self, x, d, state):
