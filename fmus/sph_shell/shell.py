@@ -450,8 +450,8 @@ class SPHShell:
     @property
     def energy(self):
         """kinetic, internal (strain energy + plastic dissipation), plastic, external, damping; J."""
-        ke = 0.5 * float(np.sum(self.mass * np.sum(self.v**2, axis=1))
-                         + np.sum(self.inertia * np.sum(self.omega**2, axis=1)))
+        ke = 0.5 * float(np.sum(self.mass * _dot3(self.v, self.v))
+                         + np.sum(self.inertia * _dot3(self.omega, self.omega)))
         return dict(kinetic=ke, **self._W)
 
     def get_state(self):
