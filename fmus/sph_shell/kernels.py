@@ -1,4 +1,4 @@
-"""Parallel numba kernels of the shell's time loop: stress-point strains and forces, the J2
+"""Numba kernels of the shell's time loop: stress-point strains and forces, the J2
 section, the transposed scatter to the particles, the follower pressure forces and the particle
 updates.
 
@@ -13,15 +13,14 @@ director ds.  Strains E (ns, 8): membrane [e11, e22, 2e12], bending [k11, k22, 2
 transverse shear [2e13, 2e23].  Arrays are read and written in the kernels' own loops: the
 helpers they call per point take scalars only (a numba call with array arguments, repeated per
 point, costs more than the point's arithmetic).  Compiled on first use and cached next to this
-file (``__pycache__``, else numba's user cache); threads: numba's default, one per core
-(NUMBA_NUM_THREADS to change).  Where numba is not installed, shell.py uses
+file (``__pycache__``, else numba's user cache), each in a parallel and a serial form
+(``kernels_for``); threads: numba's default, one per core (NUMBA_NUM_THREADS to change).  Where numba is not installed, shell.py uses
 ``kernels_numpy.py`` instead (same functions).
 """
-import contextlib
 import math
+import types
 
 import numpy as np
-import numba
 from numba import njit, prange
 
 #: which implementation this is (kernels_numpy.py is the one without numba)
@@ -30,26 +29,38 @@ BACKEND = "numba"
 #: the kernels the shell calls release the GIL, so that another unit's Python (the fluid's, stepping
 #: at the same time under ``[coupling] sequence = "parallel"``) runs meanwhile
 _PAR = dict(cache=True, parallel=True, fastmath=False, nogil=True)
+_SER = dict(cache=True, fastmath=False, nogil=True)
 
-#: below this many particles ``SPHShell.step`` runs the kernels on one thread: a sub-step is
-#: then too short for the fork-join of the threads to pay reliably, above all on a machine busy
-#: with other processes or when the threads alternate with the fluid's OpenBLAS threads in a
-#: coupled run (both pools spin-wait while the other runs); ``tests/benchmarks/bench_shell.py``
-#: and ``bench_cylinder.py`` measure it
+#: below this many particles a shell runs the serial compilation of the kernels (``kernels_for``):
+#: a sub-step is then too short for the fork-join of the threads to pay reliably, above all on a
+#: machine busy with other processes or when the threads alternate with the fluid's OpenBLAS
+#: threads in a coupled run (both pools spin-wait while the other runs), and the serial form
+#: compiles several times faster; ``tests/benchmarks/bench_shell.py`` and ``bench_cylinder.py``
+#: measure it
 PARALLEL_MIN_PARTICLES = 2000
 
+_serial = {}
 
-@contextlib.contextmanager
-def threads_for(n_particles):
-    """Run the kernels inside on numba's default threads, or on one below
-    PARALLEL_MIN_PARTICLES (restored on exit)."""
-    before = numba.get_num_threads()
-    if n_particles < PARALLEL_MIN_PARTICLES:
-        numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(before)
+
+def _kernel(f):
+    """A time-loop kernel, compiled on first use in two forms: in parallel over its ``prange`` loop
+    (returned) and serially (a loop on the calling thread, without numba's parallel passes: its
+    compilation takes a fraction of the time), kept for ``kernels_for``. The same arithmetic in the
+    same order per point."""
+    g = types.FunctionType(f.__code__, f.__globals__, f.__name__, f.__defaults__, f.__closure__)
+    g.__qualname__ = f.__qualname__ + "_serial"        # its own entry in numba's cache
+    g.__doc__ = f.__doc__
+    _serial[f.__name__] = njit(**_SER)(g)
+    return njit(**_PAR)(f)
+
+
+def kernels_for(n_particles):
+    """The kernels for a shell of ``n_particles``: the parallel ones (numba's threads, one per core
+    by default) from PARALLEL_MIN_PARTICLES on, else their serial compilation; a namespace with the
+    functions of this module's names."""
+    if n_particles >= PARALLEL_MIN_PARTICLES:
+        return _PARALLEL
+    return _SERIAL
 
 
 # ---------------------------------------------------------------------- scalar helpers
@@ -148,7 +159,7 @@ def _support_projection(Pv, Pw, k, v0, v1, v2, w0, w1, w2):
 
 
 # ---------------------------------------------------------------------- stress-point kernels
-@njit(**_PAR)
+@_kernel
 def stress_points(st, xd, ref, E, moduli, R, w, wq, F, Fs):
     """Strains and conjugate forces of every stress point at xd = [x (m), d] (n, 6).
 
@@ -206,7 +217,7 @@ def stress_points(st, xd, ref, E, moduli, R, w, wq, F, Fs):
 
 
 # ---------------------------------------------------------------------- particle kernels
-@njit(**_PAR)
+@_kernel
 def particle_forces(stt, F, Fs, d, fh, gh, f, m):
     """f = [G1; G2]ᵀ F[:, :3] (+ fh) N and m = d × ([G1; G2]ᵀ F[:, 3:] + Nᵀ Fs (+ gh)) N·m per
     particle, by the transposed stencil stt = (indptr, rows, C); fh, gh (n, 3) extra forces /
@@ -235,7 +246,7 @@ def particle_forces(stt, F, Fs, d, fh, gh, f, m):
         m[i, 2] = d[i, 0] * g1 - d[i, 1] * g0
 
 
-@njit(**_PAR)
+@_kernel
 def follower_forces(x, cells, scatter, p, an, f):
     """Follower pressure forces f (n, 3) N = -p_i (A n)_i at the current positions x (n, 3) m:
     (A n)_i = row i of ``scatter`` (CSR, n x m) applied to the cells' area vectors an (m, 3) m²,
@@ -272,7 +283,7 @@ def constrain(v, w, d, slot, Pv, Pw):
                 Pv, Pw, np.int64(k), v[i, 0], v[i, 1], v[i, 2], w[i, 0], w[i, 1], w[i, 2])
 
 
-@njit(**_PAR)
+@_kernel
 def predict(h, c, v, omega, f_ext, f_int, m_ext, m_int, mass, inertia, x, q, d, D, slot, Pv, Pw,
             vh, wh, x1, q1, d1):
     """First half of a central-difference step of length h s with damping c 1/s: accelerations
@@ -302,7 +313,7 @@ def predict(h, c, v, omega, f_ext, f_int, m_ext, m_int, mass, inertia, x, q, d, 
         d1[i, 0], d1[i, 1], d1[i, 2] = _rotate(qw, qx, qy, qz, D[i, 0], D[i, 1], D[i, 2])
 
 
-@njit(**_PAR)
+@_kernel
 def correct(h, c, vh, wh, f_ext, f_int, m_ext, m_int, mass, inertia, d, slot, Pv, Pw,
             f_ext0, f_int0, m_int0, v, w):
     """Second half of the step: accelerations from the new forces, velocities v, w
@@ -422,7 +433,7 @@ def _j2_point(s, E, reg, z, wl, eps_p0, alpha0, mat, consts, ta, ts, slopes, nt,
     return failed
 
 
-@njit(**_PAR)
+@_kernel
 def j2_resultants(E, reg, z, wl, eps_p0, alpha0, mat, consts, ta, ts, slopes, nt, S, bars, row,
                   R, eps_p, alpha, dissip):
     """Through-thickness J2 plane-stress section: strains E (ns, 8) -> resultants R (ns, 8)
@@ -454,3 +465,8 @@ def j2_resultants(E, reg, z, wl, eps_p0, alpha0, mat, consts, ta, ts, slopes, nt
             R[si, 4] += d1 + c1
             R[si, 5] += d2 + c2
     return failed
+
+
+_NAMES = ("stress_points", "particle_forces", "follower_forces", "predict", "correct", "j2_resultants")
+_PARALLEL = types.SimpleNamespace(constrain=constrain, **{k: globals()[k] for k in _NAMES})
+_SERIAL = types.SimpleNamespace(constrain=constrain, **{k: _serial[k] for k in _NAMES})

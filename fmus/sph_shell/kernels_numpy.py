@@ -6,7 +6,7 @@ is not here: without numba ``SPHShell`` uses ``ShellSection.resultants`` (materi
 arithmetic the numba J2 kernel reproduces.  See ``kernels.py`` for the meaning of every
 argument; frames, units and signs are the same.
 """
-import contextlib
+import sys
 
 import numpy as np
 import scipy.sparse as sp
@@ -16,9 +16,10 @@ BACKEND = "numpy"
 PARALLEL_MIN_PARTICLES = 0
 
 
-def threads_for(n_particles):
-    """No threads to set: numpy's own (BLAS) threading applies."""
-    return contextlib.nullcontext()
+def kernels_for(n_particles):
+    """This module (one form of each kernel, whatever the size: numpy's own BLAS threading
+    applies)."""
+    return sys.modules[__name__]
 
 
 def _apply(op, a):

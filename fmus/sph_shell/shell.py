@@ -274,10 +274,16 @@ class SPHShell:
         self._stress_points(x, d, E, np.empty((0, 8)), np.empty((0, 6)), np.empty((0, 3)))
         return E
 
+    @property
+    def _kernels(self):
+        """The time-loop kernels for this shell's size (kernels.kernels_for: serial below
+        kernels.PARALLEL_MIN_PARTICLES, parallel from there on)."""
+        return kernels.kernels_for(self.n)
+
     def _stress_points(self, x, d, E, R, F, Fs):
         """kernels.stress_points with this shell's operators, reference, moduli and weights."""
         xd = np.hstack([_c(x), _c(d)])
-        return kernels.stress_points(self._stencil, xd, self._ref, E, self._moduli, R,
+        return self._kernels.stress_points(self._stencil, xd, self._ref, E, self._moduli, R,
                                      self.stress_weight, self._wq, F, Fs)
 
     def strains(self, x=None, d=None):
@@ -309,7 +315,7 @@ class SPHShell:
         if self._H is not None:
             fh, gh = (_c(a) for a in self._hourglass_forces(x - self.X, d - self.D))
         f, m = np.empty((self.n, 3)), np.empty((self.n, 3))
-        kernels.particle_forces(self._stencil_t, F, Fs, d, fh, gh, f, m)
+        self._kernels.particle_forces(self._stencil_t, F, Fs, d, fh, gh, f, m)
         return f, m, new_state, dissip
 
     def _j2_resultants(self, x, d, state):
@@ -324,8 +330,9 @@ class SPHShell:
             self._law.resultants(E[:, :3], E[:, 3:6], E[:, 6:], state)      # raises
         z, w, mat, consts, ta, ts, slopes, nt, S, bars, row = self._j2
         R, eps_p, alpha, dissip = np.empty((ns, 8)), np.empty((ns, L, 3)), np.empty((ns, L)), np.empty(ns)
-        failed = kernels.j2_resultants(E, self._moduli[3], z, w, _c(eps_p0), _c(alpha0), mat, consts,
-                                       ta, ts, slopes, nt, S, bars, row, R, eps_p, alpha, dissip)
+        failed = self._kernels.j2_resultants(E, self._moduli[3], z, w, _c(eps_p0), _c(alpha0), mat,
+                                             consts, ta, ts, slopes, nt, S, bars, row, R, eps_p,
+                                             alpha, dissip)
         if failed:
             raise RuntimeError(f"plane-stress return mapping did not converge for {failed} stress points")
         return R, {"eps_p": eps_p, "alpha": alpha}, dissip
@@ -479,7 +486,7 @@ class SPHShell:
         current area vectors (into the fluid) of the adjacent cells (``kernels.follower_forces``)."""
         x = _c(self.x if x is None else x)
         f = np.empty((self.n, 3))
-        kernels.follower_forces(x, self._cells, self._scatter32, _c(pressure), self._cell_an, f)
+        self._kernels.follower_forces(x, self._cells, self._scatter32, _c(pressure), self._cell_an, f)
         return f
 
     def current_normals(self):
@@ -534,13 +541,12 @@ class SPHShell:
         p1 = np.zeros(self.n) if pressure is None else pressure
         f1 = np.zeros((self.n, 3)) if forces is None else forces
         ramp_p = pressure is not None or p0.any()
-        with kernels.threads_for(self.n):
-            for k in range(1, nsub + 1):
-                s = k / nsub
-                # the loads at the sub-step's end, on the ramp from the last step's end to the new ones
-                p = (p1 if k == nsub else p0 + s * (p1 - p0)) if ramp_p else None
-                f = f1 if k == nsub else f0 + s * (f1 - f0)
-                self._substep(h, p, f)
+        for k in range(1, nsub + 1):
+            s = k / nsub
+            # the loads at the sub-step's end, on the ramp from the last step's end to the new ones
+            p = (p1 if k == nsub else p0 + s * (p1 - p0)) if ramp_p else None
+            f = f1 if k == nsub else f0 + s * (f1 - f0)
+            self._substep(h, p, f)
         self.p_load, self.f_load = p1.copy(), f1.copy()
         self.t = t + dt
 
@@ -561,13 +567,13 @@ class SPHShell:
         sup = (self._bc_slot, self._Pv, self._Pw)
         vh, wh, x, d = (np.empty((n, 3)) for _ in range(4))
         q = np.empty((n, 4))
-        kernels.predict(h, c, self.v, self.omega, self.f_ext, self.f_int, self.m_ext, self.m_int,
+        self._kernels.predict(h, c, self.v, self.omega, self.f_ext, self.f_int, self.m_ext, self.m_int,
                         self.mass, self.inertia, self.x, self.q, self.d, self.D, *sup, vh, wh, x, q, d)
         self.x, self.q, self.d = x, q, d
         f_int, m_int, state, dissip = self.internal_forces(x, d, self.section_state)
         f_ext = self._external(pressure, forces)
         v, w = np.empty((n, 3)), np.empty((n, 3))
-        wi, we, wd = kernels.correct(h, c, vh, wh, f_ext, f_int, self.m_ext, m_int, self.mass,
+        wi, we, wd = self._kernels.correct(h, c, vh, wh, f_ext, f_int, self.m_ext, m_int, self.mass,
                                      self.inertia, d, *sup, self.f_ext, self.f_int, self.m_int, v, w)
         W = self._W
         W["internal"] += wi

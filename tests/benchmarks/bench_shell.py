@@ -36,7 +36,7 @@ def _best_times(sh, n_steps, **step_kw):
 
 def timing():
     """Cost per particle-step, elastic and elastoplastic (numba kernels on numba's default
-    threads, one below kernels.PARALLEL_MIN_PARTICLES; the first row's build includes loading
+    threads, their serial form below kernels.PARALLEL_MIN_PARTICLES; the first row's build includes loading
     the compiled kernels from the cache)."""
     print("== cost per step (steel plate, t = 10 mm, no loads; two_per_cell, support 2; "
           "plastic: sigma_y 250 MPa, H 1 GPa, 5 layers, stretched at 30 1/s, yielding) ==")
