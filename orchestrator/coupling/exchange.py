@@ -26,7 +26,14 @@ class LoadMap:
         self.f_s = np.zeros((structure.n, 3))
         self._g_s = -(As[:, None] * ns)        # structure force per unit pressure, m2
         self.p_f = None
-        self.load_force = None
+
+    @property
+    def load_force(self) -> np.ndarray | None:
+        """The total load (3,) N of the loads last mapped (None before the first), summed when
+        asked (the recorder's force balance), not at every step."""
+        if self.p_f is None:
+            return None
+        return self._g_s.T @ self.p_s if self.use_pressure else self.f_s.sum(axis=0)
 
     def current(self) -> np.ndarray:
         """The structure loads last mapped: p_s (n,) Pa or f_s (n, 3) N, whichever the structure takes."""
@@ -45,14 +52,11 @@ class LoadMap:
         t1 = time.perf_counter()
         if self.use_pressure:
             self.maps.pressure_to_structure(self.p_f, out=self.p_s)
-            self.load_force = self._g_s.T @ self.p_s
         elif self.loads == "conservative":
             self.maps.forces_to_structure(self.p_f, out=self.f_s)
-            self.load_force = self.f_s.sum(axis=0)
         else:  # consistent pressure applied as fixed-direction forces
             self.maps.pressure_to_structure(self.p_f, out=self.p_s)
             np.multiply(self._g_s, self.p_s[:, None], out=self.f_s)
-            self.load_force = self.f_s.sum(axis=0)
         t2 = time.perf_counter()
         self.timers.exchange += t1 - tic
         self.timers.mapping += t2 - t1
@@ -98,7 +102,6 @@ class MotionMap:
         self.fused = self.normal_inputs and fused
         if self.fused:
             self._N_sf = maps.normal_motion_operator(nf)
-            self._uv_s = np.zeros((3 * structure.n, 2))
             self._uvn_f = np.zeros((n, 2))
         self.u_s = self.v_s = None
         self._U_end = np.zeros_like(self.current()[0])   # scratch of send_end_state
@@ -108,10 +111,11 @@ class MotionMap:
         tic = time.perf_counter()
         self.u_s, self.v_s = self.structure.get_many(("u", "v"))
         t1 = time.perf_counter()
-        if self.fused:          # (un, vn) at the elements, into _uvn_f
-            self._uv_s[:, 0] = self.u_s.reshape(-1)
-            self._uv_s[:, 1] = self.v_s.reshape(-1)
-            self._uvn_f[...] = self._N_sf @ self._uv_s
+        if self.fused:          # (un, vn) at the elements, into _uvn_f: one sparse product per
+            # vector (scipy's product of a CSR matrix with a block of two vectors is several
+            # times slower than two products with one, with the same sums in the same order)
+            self._uvn_f[:, 0] = self._N_sf @ self.u_s.reshape(-1)
+            self._uvn_f[:, 1] = self._N_sf @ self.v_s.reshape(-1)
         else:
             self.maps.motion(self.u_s, out=self.u_f_new)
             self.maps.motion(self.v_s, out=self.v_f_new)
