@@ -51,6 +51,25 @@ def _csr32(A):
             np.ascontiguousarray(A.data, dtype=float))
 
 
+def _stencils(G1, G2, N):
+    """The kernels' stencils of the MLS operators G1, G2, N (ns, n) (kernels.py): (indptr, cols, C)
+    over the union of their patterns, columns ascending per stress point, C (nnz, 3) the three
+    coefficients (0 where an operator lacks the entry); and its transpose (indptr, rows, C) per
+    particle, stress points ascending. int32 indices."""
+    G1, G2, N = (sp.csr_matrix(M) for M in (G1, G2, N))
+    U = (abs(G1) + abs(G2) + abs(N)).tocsr()
+    U.eliminate_zeros()
+    U.sort_indices()
+    ns, n = U.shape
+    rows = np.repeat(np.arange(ns), np.diff(U.indptr))
+    cols = U.indices
+    C = np.column_stack([np.asarray(M[rows, cols], dtype=float).ravel() for M in (G1, G2, N)])
+    order = np.lexsort((rows, cols))
+    indptr_t = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
+    return ((U.indptr.astype(np.int32), cols.astype(np.int32), np.ascontiguousarray(C)),
+            (indptr_t.astype(np.int32), rows[order].astype(np.int32), np.ascontiguousarray(C[order])))
+
+
 def _dot3(a, b):
     """sum_c a[:, c] * b[:, c] over the 3 components of axis 1, summed in index order (as
     ``np.sum(a * b, axis=1)``, without its strided reduction)."""
@@ -184,10 +203,9 @@ class SPHShell:
         self.Gop = sp.vstack([ops["G1"], ops["G2"]]).tocsr()
         self.GopT = self.Gop.T.tocsr()
         self.NopT = self.Nop.T.tocsr()
-        # hot-path operators of the kernels (CSR arrays; transposes as their own CSR) and
-        # their work arrays: conjugate forces F (2 ns, 6), Fs (ns, 3)
-        self._ops = dict(g12=_csr32(self.Gop), nop=_csr32(self.Nop), g12t=_csr32(self.GopT),
-                         nt=_csr32(self.NopT))
+        # hot-path operators of the kernels (the stencils and their transposes) and their work
+        # arrays: conjugate forces F (2 ns, 6), Fs (ns, 3)
+        self._stencil, self._stencil_t = _stencils(ops["G1"], ops["G2"], ops["N"])
         self._F, self._Fs = np.empty((2 * ns, 6)), np.empty((ns, 3))
         self._mls = ops
         return spts, ops
@@ -256,12 +274,17 @@ class SPHShell:
         self._stress_points(x, d, E, np.empty((0, 8)), np.empty((0, 6)), np.empty((0, 3)))
         return E
 
+    @property
+    def _kernels(self):
+        """The time-loop kernels for this shell's size (kernels.kernels_for: serial below
+        kernels.PARALLEL_MIN_PARTICLES, parallel from there on)."""
+        return kernels.kernels_for(self.n)
+
     def _stress_points(self, x, d, E, R, F, Fs):
         """kernels.stress_points with this shell's operators, reference, moduli and weights."""
-        o = self._ops
-        x, d = _c(x), _c(d)
-        return kernels.stress_points(o["g12"], o["nop"], np.hstack([x, d]), d, self._ref, E,
-                                     self._moduli, R, self.stress_weight, self._wq, F, Fs)
+        xd = np.hstack([_c(x), _c(d)])
+        return self._kernels.stress_points(self._stencil, xd, self._ref, E, self._moduli, R,
+                                     self.stress_weight, self._wq, F, Fs)
 
     def strains(self, x=None, d=None):
         """Membrane (ns,3), bending (ns,3) 1/m, shear (ns,2) strains at the stress points (the
@@ -276,7 +299,7 @@ class SPHShell:
         sum(f_int·v + m_int·omega) for x' = v, d' = omega × d (kernels: stress-point forces,
         then their transposed scatter to the particles)."""
         x, d = _c(x), _c(d)
-        o, F, Fs, none = self._ops, self._F, self._Fs, np.empty((0, 8))
+        F, Fs, none = self._F, self._Fs, np.empty((0, 8))
         if self._elastic:
             if not self._stress_points(x, d, none, none, F, Fs):
                 self._law.resultants(*self.strains(x, d), state)   # raises the section's error
@@ -292,7 +315,7 @@ class SPHShell:
         if self._H is not None:
             fh, gh = (_c(a) for a in self._hourglass_forces(x - self.X, d - self.D))
         f, m = np.empty((self.n, 3)), np.empty((self.n, 3))
-        kernels.particle_forces(o["g12t"], o["nt"], F, Fs, d, fh, gh, f, m)
+        self._kernels.particle_forces(self._stencil_t, F, Fs, d, fh, gh, f, m)
         return f, m, new_state, dissip
 
     def _j2_resultants(self, x, d, state):
@@ -307,8 +330,9 @@ class SPHShell:
             self._law.resultants(E[:, :3], E[:, 3:6], E[:, 6:], state)      # raises
         z, w, mat, consts, ta, ts, slopes, nt, S, bars, row = self._j2
         R, eps_p, alpha, dissip = np.empty((ns, 8)), np.empty((ns, L, 3)), np.empty((ns, L)), np.empty(ns)
-        failed = kernels.j2_resultants(E, self._moduli[3], z, w, _c(eps_p0), _c(alpha0), mat, consts,
-                                       ta, ts, slopes, nt, S, bars, row, R, eps_p, alpha, dissip)
+        failed = self._kernels.j2_resultants(E, self._moduli[3], z, w, _c(eps_p0), _c(alpha0), mat,
+                                             consts, ta, ts, slopes, nt, S, bars, row, R, eps_p,
+                                             alpha, dissip)
         if failed:
             raise RuntimeError(f"plane-stress return mapping did not converge for {failed} stress points")
         return R, {"eps_p": eps_p, "alpha": alpha}, dissip
@@ -433,8 +457,8 @@ class SPHShell:
     @property
     def energy(self):
         """kinetic, internal (strain energy + plastic dissipation), plastic, external, damping; J."""
-        ke = 0.5 * float(np.sum(self.mass * np.sum(self.v**2, axis=1))
-                         + np.sum(self.inertia * np.sum(self.omega**2, axis=1)))
+        ke = 0.5 * float(np.sum(self.mass * _dot3(self.v, self.v))
+                         + np.sum(self.inertia * _dot3(self.omega, self.omega)))
         return dict(kinetic=ke, **self._W)
 
     def get_state(self):
@@ -462,7 +486,7 @@ class SPHShell:
         current area vectors (into the fluid) of the adjacent cells (``kernels.follower_forces``)."""
         x = _c(self.x if x is None else x)
         f = np.empty((self.n, 3))
-        kernels.follower_forces(x, self._cells, self._scatter32, _c(pressure), self._cell_an, f)
+        self._kernels.follower_forces(x, self._cells, self._scatter32, _c(pressure), self._cell_an, f)
         return f
 
     def current_normals(self):
@@ -517,13 +541,12 @@ class SPHShell:
         p1 = np.zeros(self.n) if pressure is None else pressure
         f1 = np.zeros((self.n, 3)) if forces is None else forces
         ramp_p = pressure is not None or p0.any()
-        with kernels.threads_for(self.n):
-            for k in range(1, nsub + 1):
-                s = k / nsub
-                # the loads at the sub-step's end, on the ramp from the last step's end to the new ones
-                p = (p1 if k == nsub else p0 + s * (p1 - p0)) if ramp_p else None
-                f = f1 if k == nsub else f0 + s * (f1 - f0)
-                self._substep(h, p, f)
+        for k in range(1, nsub + 1):
+            s = k / nsub
+            # the loads at the sub-step's end, on the ramp from the last step's end to the new ones
+            p = (p1 if k == nsub else p0 + s * (p1 - p0)) if ramp_p else None
+            f = f1 if k == nsub else f0 + s * (f1 - f0)
+            self._substep(h, p, f)
         self.p_load, self.f_load = p1.copy(), f1.copy()
         self.t = t + dt
 
@@ -544,13 +567,13 @@ class SPHShell:
         sup = (self._bc_slot, self._Pv, self._Pw)
         vh, wh, x, d = (np.empty((n, 3)) for _ in range(4))
         q = np.empty((n, 4))
-        kernels.predict(h, c, self.v, self.omega, self.f_ext, self.f_int, self.m_ext, self.m_int,
+        self._kernels.predict(h, c, self.v, self.omega, self.f_ext, self.f_int, self.m_ext, self.m_int,
                         self.mass, self.inertia, self.x, self.q, self.d, self.D, *sup, vh, wh, x, q, d)
         self.x, self.q, self.d = x, q, d
         f_int, m_int, state, dissip = self.internal_forces(x, d, self.section_state)
         f_ext = self._external(pressure, forces)
         v, w = np.empty((n, 3)), np.empty((n, 3))
-        wi, we, wd = kernels.correct(h, c, vh, wh, f_ext, f_int, self.m_ext, m_int, self.mass,
+        wi, we, wd = self._kernels.correct(h, c, vh, wh, f_ext, f_int, self.m_ext, m_int, self.mass,
                                      self.inertia, d, *sup, self.f_ext, self.f_int, self.m_int, v, w)
         W = self._W
         W["internal"] += wi
