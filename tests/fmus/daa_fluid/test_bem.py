@@ -1,4 +1,6 @@
 """BEM operator: self-terms, sphere modal spectrum and added mass, orientation checks."""
+import functools
+
 import numpy as np
 import pytest
 
@@ -23,13 +25,16 @@ def test_self_term_exact_for_square_and_triangle():
         6 * r * np.arcsinh(np.sqrt(3)), rel=1e-13)
 
 
+@functools.lru_cache(maxsize=None)
+def _sphere_operator(target):
+    """(mesh, added-mass operator) of the quad sphere of about ``target`` panels, built once."""
+    m = sphere(1.0, target, kind="quad")
+    return m, added_mass_operator(m)
+
+
 @pytest.fixture(scope="module")
 def sphere_operators():
-    out = []
-    for target in (216, 600, 1350):
-        m = sphere(1.0, target, kind="quad")
-        out.append((m, added_mass_operator(m)))
-    return out
+    return [_sphere_operator(target) for target in (216, 600, 1350)]
 
 
 @pytest.mark.slow
@@ -62,8 +67,8 @@ def test_sphere_spectrum_and_added_mass_converge(sphere_operators):
     assert order > 1.5 and order01 > 1.5, (order01, order)
 
 
-def test_operator_symmetric_and_closed_surface_identity(sphere_operators):
-    m, op = sphere_operators[0]
+def test_operator_symmetric_and_closed_surface_identity():
+    m, op = _sphere_operator(216)
     assert np.array_equal(op.S, op.S.T)
     # sum_j H_ij = 4 pi for outward normals; measured max relative deviation 1.09e-2 (median 1.8e-3) at
     # 216 warped quads, unchanged with near_level 4 (so from the warped panels, H_ii = 2 pi, not quadrature)
