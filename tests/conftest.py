@@ -37,6 +37,21 @@ def _private_unpack_cache(tmp_path_factory):
         os.environ["UNDEX_CACHE"] = old
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _one_blas_thread_per_worker():
+    """With several pytest-xdist workers, each runs BLAS on one thread: the workers already fill
+    the cores, and OpenBLAS's threads would spin-wait for cores the other workers hold (the
+    environment's own choice, OPENBLAS_NUM_THREADS and the like, is kept)."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    if workers < 2 or any(os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                      "MKL_NUM_THREADS")):
+        yield
+        return
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(1, user_api="blas"):
+        yield
+
+
 @pytest.fixture
 def write_case(tmp_path):
     """write_case(text, name="case.toml") -> path of a case file in the test's tmp folder."""
