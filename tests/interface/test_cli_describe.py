@@ -22,6 +22,7 @@ from fmus.build import UNITS
 from fmus.geometry import generators
 from fmus.geometry.generators import plate
 from interface import contract
+from interface.check import check_fmu
 
 ROOT = Path(__file__).parents[2]
 
@@ -32,6 +33,27 @@ def _cli(*args, cwd=ROOT):
         [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     return subprocess.run([sys.executable, "-m", "orchestrator", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=600, env=env)
+
+
+def _cli_here(*args):
+    """``undex ARGS`` called in this process (``orchestrator.cli.main``, no interpreter to start):
+    its exit code and printed output as a CompletedProcess would hold them; the signal handlers
+    that ``run`` and ``build`` install are put back."""
+    import io
+    import signal
+    from contextlib import redirect_stderr, redirect_stdout
+    from types import SimpleNamespace
+
+    from orchestrator.cli import main
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with redirect_stdout(out), redirect_stderr(err):
+            code = main([str(a) for a in args])
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
+    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def _md(path) -> ElementTree.Element:
@@ -179,8 +201,9 @@ CASE = GOOD.replace("theta = 1.0e-4 }", "theta = 1.0e-4, direction = [1.0, 0.0, 
       "its keys: lx, ly, nx, ny, center, normal, name"]),
 ])
 def test_build_rejects_bad_parameters_and_keys(edit, expected, write_case, fmu_cache):
+    # in this process (test_build_accepts_a_good_case runs the command line in its own)
     case = write_case(CASE.replace(*edit))
-    out = _cli("build", case, "--cache", fmu_cache)
+    out = _cli_here("build", case, "--cache", fmu_cache)
     assert out.returncode == 2, out.stdout + out.stderr
     assert "Traceback" not in out.stderr
     assert str(case) in out.stderr
@@ -213,7 +236,7 @@ def test_fmu_carries_documentation_and_default_experiment(unit, unit_fmus):
     for host in ("fmpy simulate", "libcosimpy", "FMI4j"):
         assert host in doc
     assert f"--stop-time {stop:g}" in doc
-    assert _cli("check", path, "--role", UNITS[unit].role).stdout.count("warning: no ") == 0
+    assert check_fmu(path, UNITS[unit].role).text().count("warning: no ") == 0     # undex check's report
 
 
 def test_fmpy_simulate_uses_the_default_experiment(unit_fmus):

@@ -126,7 +126,8 @@ def _assert_refused(src, tmp_path, kind, edit, expected, *, cli=True):
 
 @pytest.mark.parametrize("kind", sorted(CASES))
 def test_check_rejects_broken_fmus(ours, tmp_path, kind):
-    _assert_refused(ours["structure"], tmp_path, kind, *CASES[kind])
+    # the command line once (a subprocess: ~2 s; ``undex check`` prints the same report for all)
+    _assert_refused(ours["structure"], tmp_path, kind, *CASES[kind], cli=kind == "missing")
 
 
 def test_two_fmus_in_one_process_run_their_own_code(fmu_cache):
