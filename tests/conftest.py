@@ -39,16 +39,14 @@ def _private_unpack_cache(tmp_path_factory):
 
 @pytest.fixture(scope="session", autouse=True)
 def _one_blas_thread_per_worker():
-    """With several pytest-xdist workers, each runs BLAS on one thread: the workers already fill
-    the cores, and OpenBLAS's threads would spin-wait for cores the other workers hold (the
-    environment's own choice, OPENBLAS_NUM_THREADS and the like, is kept)."""
-    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
-    if workers < 2 or any(os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
-                                                      "MKL_NUM_THREADS")):
+    """With several pytest-xdist workers, each runs BLAS on one thread, as a run's time loop does
+    (``orchestrator.run.runner.loop_threads``, which keeps the environment's own choice): the
+    workers already fill the cores, and OpenBLAS's threads would spin-wait for the others'."""
+    if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) < 2:
         yield
         return
-    from threadpoolctl import threadpool_limits
-    with threadpool_limits(1, user_api="blas"):
+    from orchestrator.run.runner import loop_threads
+    with loop_threads():
         yield
 
 

@@ -228,7 +228,7 @@ class DAAFluid:
         """Fluid at rest at t0 (state zero); outputs at t0 for a structure at rest (u = v = 0)."""
         self.assemble()
         m = self.mesh.n_cells
-        p_inc, ui, xi_i = self._incident(float(t0))
+        p_inc, ui, xi_i = self.sampler(float(t0))
         st = {"t": float(t0), "work": 0.0, "proj": {},
               "us_end": -ui, "xi_end": -xi_i,                   # scattered input at the last step end
               "xii_end": xi_i,                                  # incident displacement at the step end
@@ -279,7 +279,7 @@ class DAAFluid:
             xi0 = x0 - st["xii_end"]                            # xi_s at t (incident part kept from t)
             for j in range(k):                                  # k analytic incident samples, O(m) each
                 s = (j + 1) / k
-                xi_i = self._incident_displacement(t + s * dt)  # the last one is the step end's
+                xi_i = self.sampler.displacement(t + s * dt)  # the last one is the step end's
                 xs = x1 if j == k - 1 else _hermite(s, dt, x0, v0, x1, vn)
                 xi1 = xs - xi_i
                 um[j] = (xi1 - xi0) / (dt / k)                  # exact mean of u_s over the sub-step
@@ -287,7 +287,7 @@ class DAAFluid:
                 xi0 = xi1
             order.advance(st, um, xim, h)
         else:
-            xi_i = self._incident_displacement(t + dt)
+            xi_i = self.sampler.displacement(t + dt)
         # output: the incident field's mean over the step centred on its end, [t + dt/2, t + 3 dt/2]
         # (exact increments of its time integrals): second order at t + dt where it is smooth, and a
         # structure that takes its load linearly over the step between these values receives the
@@ -297,8 +297,8 @@ class DAAFluid:
         if last is not None and abs(last[0] - t_lo) <= 1e-9 * dt:
             imp_lo, xii_lo = last[1:]
         else:
-            imp_lo, xii_lo = self._sampler.integrals(t_lo)
-        imp_hi, xii_hi = self._sampler.integrals(t_hi)
+            imp_lo, xii_lo = self.sampler.integrals(t_lo)
+        imp_hi, xii_hi = self.sampler.integrals(t_hi)
         st["centred"] = (t_hi, imp_hi, xii_hi)
         pinc_end = (imp_hi - imp_lo) / dt
         us_end = vn - (xii_hi - xii_lo) / dt
@@ -317,17 +317,13 @@ class DAAFluid:
         return self
 
     # ------------------------------------------------------------------ internals
-    def _incident(self, tau):
-        """Incident (p, u_i.n, xi_i.n) at the centroids at time tau (sampler built once)."""
+    @property
+    def sampler(self):
+        """The incident wave's sampler at the centroids along the normals (IncidentWave.normal_sampler,
+        built once): ``sampler(tau)`` (p, u_i.n, xi_i.n), ``.displacement``, ``.integrals``."""
         if self._sampler is None:
             self._sampler = self.wave.normal_sampler(self.centroids, self.normals)
-        return self._sampler(tau)
-
-    def _incident_displacement(self, tau):
-        """xi_i.n at the centroids at time tau (m), ``_incident(tau)[2]`` alone."""
-        if self._sampler is None:
-            self._sampler = self.wave.normal_sampler(self.centroids, self.normals)
-        return self._sampler.displacement(tau)
+        return self._sampler
 
     def _set_outputs(self, p_inc, p_sca):
         self.p_inc = np.asarray(p_inc, float).copy()

@@ -269,7 +269,8 @@ class SPHShell:
         return top[:ns, :3], top[ns:, :3], top[:ns, 3:], top[ns:, 3:], self.Nop @ d
 
     def _strain_array(self, x, d):
-        """Strains E (ns, 8) [membrane, bending 1/m, shear] at x, d (kernels.strains)."""
+        """Strains E (ns, 8) [membrane, bending 1/m, shear] at x, d (kernels.stress_points with E
+        kept and no forces)."""
         E = np.empty((self.n_stress, 8))
         self._stress_points(x, d, E, np.empty((0, 8)), np.empty((0, 6)), np.empty((0, 3)))
         return E

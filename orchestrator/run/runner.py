@@ -64,8 +64,9 @@ def check_stability(case: Case, master: Master) -> dict:
 
 
 #: BLAS threads while the units step: OpenBLAS's idle threads spin after each call (a mat-vec of
-#: the DAA fluid) and take the cores from the shell's numba threads; with one the default case's
-#: time loop runs faster and uses less CPU (docs/performance.md). The environment's own choice
+#: the DAA fluid) and take the cores from the shell's kernels and from other jobs; with one, the
+#: default case's time loop runs several times faster on a loaded machine, and at about the same
+#: wall time on half the CPU on an idle one (docs/performance.md). The environment's own choice
 #: (``THREAD_VARS``) is kept.
 LOOP_BLAS_THREADS = 1
 THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
