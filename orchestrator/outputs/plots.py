@@ -44,7 +44,7 @@ _RIGHT = (0.97, 0.87)           # without, with an overlay axis
 
 def plot_results(h5path, outdir) -> list[Path]:
     """Write ``probe_<name>.png`` per probe, ``force_balance.png`` and ``shape_<t>.png`` per
-    snapshot; return the paths. The probe histories are drawn into one figure in turn (its
+    snapshot; return the paths. The time histories are drawn into one figure in turn (its
     artists updated, not rebuilt), and so are the shapes."""
     plt = _plt()
     outdir = Path(outdir)
@@ -56,22 +56,76 @@ def plot_results(h5path, outdir) -> list[Path]:
         overlays = json.loads(f.attrs.get("probe_overlays", "{}"))
         units = json.loads(f.attrs.get("probe_units", "{}"))
         probes = {name: f["probes"][name][:n] for name in f.get("probes", {})}
-        if probes:
-            written += _probe_plots(plt, probes, overlays, units, t_ms, case, outdir)
-        if "balance" in f:
-            written.append(_force_plot(plt, f, n, t_ms, case, outdir))
+        if probes or "balance" in f:
+            histories = _TimeFigure(plt)
+            if probes:
+                written += _probe_plots(histories, probes, overlays, units, t_ms, case, outdir)
+            if "balance" in f:
+                written.append(_force_plot(histories, f, n, t_ms, case, outdir))
+            histories.close()
         snaps = json.loads(f.attrs.get("snapshots", "[]"))
         if snaps and "structure/u" in f and "structure/cells" in f:
             written += _shapes(plt, f, n, snaps, case, outdir)
     return written
 
 
-def _probe_plots(plt, probes, overlays, units, t_ms, case, outdir):
+class _TimeFigure:
+    """One figure for every time history against the run's time axis: fixed margins, a second
+    y axis (right, red) made when first asked for. The time axis (ticks, labels, grid) is drawn
+    once for each right margin and kept: :meth:`save` draws the rest over a copy of it, in the
+    order a full draw has (the axes' background, the time axis, then everything else)."""
+
+    def __init__(self, plt):
+        self.plt = plt
+        self.fig, self.ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+        _time_axes(self.ax)
+        self._twin = None
+        self._frames = {}
+
+    def twin(self):
+        if self._twin is None:
+            self._twin = ax2 = self.ax.twinx()
+            ax2.tick_params(axis="y", colors="C3")
+            ax2.ticklabel_format(**_SCI)
+            ax2.yaxis.set_label_coords(*_Y2LABEL)
+        return self._twin
+
+    def save(self, path, twin):
+        """Write the figure to ``path``, the second y axis shown if ``twin``."""
+        fig, ax, canvas = self.fig, self.ax, self.fig.canvas
+        if self._twin is not None:
+            self._twin.set_visible(twin)
+        fig.subplots_adjust(right=_RIGHT[twin], **_MARGINS)
+        renderer = canvas.get_renderer()
+        key = (twin, ax.get_xlim())
+        if key in self._frames:
+            canvas.restore_region(self._frames[key])
+        else:
+            renderer.clear()
+            ax.apply_aspect()
+            for a in (fig.patch, ax.patch, ax.xaxis):
+                a.draw(renderer)
+            self._frames[key] = canvas.copy_from_bbox(fig.bbox)
+        drawn = (fig.patch, ax.patch, ax.xaxis)
+        for a in drawn:
+            a.set_visible(False)
+        try:
+            fig.draw(renderer)
+        finally:
+            for a in drawn:
+                a.set_visible(True)
+        self.plt.imsave(path, np.asarray(canvas.buffer_rgba()), origin="upper", dpi=fig.dpi,
+                        pil_kwargs=_PNG)
+
+    def close(self):
+        self.plt.close(self.fig)
+
+
+def _probe_plots(hist, probes, overlays, units, t_ms, case, outdir):
     """``probe_<name>.png`` per probe (an overlay probe on a second axis, dashed)."""
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax = hist.ax
     line, = ax.plot(t_ms, t_ms, lw=1.3, color="C0")
-    _time_axes(ax)
-    ax2 = line2 = None
+    line2 = None
     out = []
     for name, y in probes.items():
         line.set_data(t_ms, y)
@@ -82,44 +136,38 @@ def _probe_plots(plt, probes, overlays, units, t_ms, case, outdir):
         ax.set_title(f"{case}: {name}", y=1.0)
         other = overlays.get(name)
         twin = bool(other) and other in probes
-        if twin and ax2 is None:
-            ax2 = ax.twinx()
-            line2, = ax2.plot(t_ms, t_ms, lw=1.0, color="C3", ls="--")
-            ax2.tick_params(axis="y", colors="C3")
-            ax2.ticklabel_format(**_SCI)
-            ax2.yaxis.set_label_coords(*_Y2LABEL)
         if twin:
+            ax2 = hist.twin()
+            if line2 is None:
+                line2, = ax2.plot(t_ms, t_ms, lw=1.0, color="C3", ls="--")
             line2.set_data(t_ms, probes[other])
             line2.set_label(other)
             ax2.relim()
             ax2.autoscale_view()
             ax2.set_ylabel(f"{other} ({units.get(other, '')})", color="C3")
-        if ax2 is not None:
-            ax2.set_visible(twin)
-        fig.subplots_adjust(right=_RIGHT[twin], **_MARGINS)
         p = outdir / f"probe_{name}.png"
-        fig.savefig(p, dpi=110, pil_kwargs=_PNG)
+        hist.save(p, twin)
         out.append(p)
-    plt.close(fig)
+    line.remove()
     return out
 
 
-def _force_plot(plt, f, n, t_ms, case, outdir):
+def _force_plot(hist, f, n, t_ms, case, outdir):
     Ff = f["balance/force_fluid"][:n]
     Fs = f["balance/force_structure"][:n]
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    fig.subplots_adjust(right=_RIGHT[0], **_MARGINS)
+    ax = hist.ax
+    colours = iter(f"C{k}" for k in range(6))
     for k, c in enumerate("xyz"):
         if np.abs(Ff[:, k]).max() > 1e-9 * max(np.abs(Ff).max(), 1e-300):
-            ax.plot(t_ms, Ff[:, k], lw=1.2, label=f"fluid side F{c}")
-            ax.plot(t_ms, Fs[:, k], "--", lw=1.0, label=f"structure side F{c}")
-    _time_axes(ax)
+            ax.plot(t_ms, Ff[:, k], lw=1.2, color=next(colours), label=f"fluid side F{c}")
+            ax.plot(t_ms, Fs[:, k], "--", lw=1.0, color=next(colours), label=f"structure side F{c}")
+    ax.relim()
+    ax.autoscale_view()
     ax.set_ylabel("total force (N)")
     ax.set_title(f"{case}: force balance", y=1.0)
     ax.legend(fontsize=8)
     p = outdir / "force_balance.png"
-    fig.savefig(p, dpi=110, pil_kwargs=_PNG)
-    plt.close(fig)
+    hist.save(p, False)
     return p
 
 
@@ -135,28 +183,25 @@ def _shapes(plt, f, n, snaps, case, outdir):
     w = f["structure/area"][:] / f["structure/area"][:].sum()
     ext = np.ptp(x0, axis=0).max()
     U = f["structure/u"]
-
-    def deformation(k):  # displacement less the mean (rigid) translation
-        u = U[k]
-        return u - w @ u
-
     ks = [int(np.argmin(np.abs(t - s))) for s in snaps]
-    umax = max(float(np.linalg.norm(deformation(k), axis=1).max()) for k in ks)
+    d = [U[k] - w @ U[k] for k in ks]            # displacement less the mean (rigid) translation
+    un = [np.linalg.norm(dk, axis=1) for dk in d]
+    umax = max(float(u.max()) for u in un)
     scale = 0.05 * ext / umax if umax > 0 else 1.0
     # one frame for every snapshot: the bounding box of the deformed shapes, a flat side widened
     # to 5 % of the largest extent so that a plate still shows as a slab
-    shapes = [x0 + scale * deformation(k) for k in ks]
+    shapes = [x0 + scale * dk for dk in d]
     lo = np.min([x.min(axis=0) for x in shapes], axis=0)
     hi = np.max([x.max(axis=0) for x in shapes], axis=0)
     c, span = 0.5 * (lo + hi), np.maximum(hi - lo, 0.05 * ext)
     lo, hi = c - 0.5 * span, c + 0.5 * span
-    frame = _ShapeFrame(plt, Poly3DCollection, shapes, cells, umax, lo, hi)
+    titles = [f"{case}: t = {t[k] * 1e3:.2f} ms\ndeformation x {scale:.3g} (rigid translation "
+              "removed)" for k in ks]
+    frame = _ShapeFrame(plt, Poly3DCollection, shapes, cells, umax, lo, hi, titles)
     out = []
-    for k, x in zip(ks, shapes):
-        un = np.linalg.norm(deformation(k), axis=1)
+    for k, x, u, title in zip(ks, shapes, un, titles):
         p = outdir / f"shape_{t[k] * 1e3:.2f}ms.png"
-        frame.save(x, un[cells].mean(axis=1), f"{case}: t = {t[k] * 1e3:.2f} ms\ndeformation x "
-                   f"{scale:.3g} (rigid translation removed)", p)
+        frame.save(x, u[cells].mean(axis=1), title, p)
         out.append(p)
     frame.close()
     return out
@@ -171,14 +216,15 @@ def _view(span):
 class _ShapeFrame:
     """One figure for the deformed shapes: 3D axes with equal aspect in the box [lo, hi], zoomed
     until the union of ``shapes`` (each (n, 3)) fills the figure, a colour bar of |u - mean u| from
-    0 to umax, and a title; :meth:`save` draws one shape into it and saves the PNG cropped to the
-    bodies, the colour bar and the title."""
+    0 to umax, and a title (one of ``titles``). The figure is then cut to the bodies, the colour
+    bar and the widest title, and its frame (colour bar, white axes) drawn once and kept:
+    :meth:`save` draws one shape and its title over a copy of it and saves the canvas."""
 
-    def __init__(self, plt, Poly3DCollection, shapes, cells, umax, lo, hi):
+    def __init__(self, plt, Poly3DCollection, shapes, cells, umax, lo, hi, titles):
         span = hi - lo
         self.plt, self.cells = plt, cells
         self.fig = fig = plt.figure(figsize=(7.0, 3.6), dpi=100)
-        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0), projection="3d")
+        self.ax = ax = fig.add_axes((0.0, 0.0, 1.0, 1.0), projection="3d")
         self.pc = pc = Poly3DCollection(shapes[0][cells], linewidths=0.1, edgecolors="k")
         pc.set_cmap("viridis")
         pc.set_array(np.zeros(len(cells)))
@@ -195,26 +241,56 @@ class _ShapeFrame:
         box = _drawn(ax, every)
         W, H = fig.canvas.get_width_height()
         ax.set_box_aspect(tuple(span), zoom=min(0.84 * W / box.width, 0.78 * H / box.height))
-        self.box = box = _drawn(ax, every)
-        self.cax = fig.add_axes((box.x1 / W + 0.02, box.y0 / H, 0.02, box.height / H))
-        fig.colorbar(pc, cax=self.cax, label="|u - mean u| (m)")
+        box = _drawn(ax, every)
+        cax = fig.add_axes((box.x1 / W + 0.02, box.y0 / H, 0.02, box.height / H))
+        fig.colorbar(pc, cax=cax, label="|u - mean u| (m)")
         self.title = fig.text(0.5 * (box.x0 + box.x1) / W, box.y1 / H + 0.01, "", ha="center",
                               va="bottom", fontsize=9)
+        _cut(fig, [box, cax.get_tightbbox(fig.canvas.get_renderer())], self.title, titles, (ax, cax))
+        self.title.set_text("")
+        pc.set_visible(False)                  # the frame without the body (the axes' projection
+        fig.canvas.draw()                      # matrix set by this draw serves every shape)
+        self.frame = fig.canvas.copy_from_bbox(fig.bbox)
+        pc.set_visible(True)
 
     def save(self, x, colour, title, path):
-        from matplotlib.transforms import Bbox
-
+        canvas = self.fig.canvas
         self.pc.set_verts(x[self.cells])
         self.pc.set_array(colour)
         self.title.set_text(title)
-        r = self.fig.canvas.get_renderer()
-        crop = Bbox.union([self.box, self.cax.get_tightbbox(r),
-                           self.title.get_window_extent(r)]).padded(6)
-        self.fig.savefig(path, dpi=100, bbox_inches=crop.transformed(self.fig.dpi_scale_trans.inverted()),
-                         pil_kwargs=_PNG)
+        canvas.restore_region(self.frame)
+        self.pc.do_3d_projection()             # the depth sort, as the 3D axes' draw does it
+        self.ax.draw_artist(self.pc)
+        self.fig.draw_artist(self.title)
+        self.plt.imsave(path, np.asarray(canvas.buffer_rgba()), origin="upper", dpi=self.fig.dpi,
+                        pil_kwargs=_PNG)
 
     def close(self):
         self.plt.close(self.fig)
+
+
+def _cut(fig, boxes, text, texts, axes):
+    """Resize ``fig`` to the union of ``boxes`` (display pixels) and of ``text`` showing each of
+    ``texts``, padded by 6 pixels, moving ``axes`` and ``text`` so that nothing moves against
+    the others: the whole pixels left and below the cut are dropped."""
+    from matplotlib.transforms import Bbox
+
+    renderer = fig.canvas.get_renderer()
+    extents = []
+    for s in texts:
+        text.set_text(s)
+        extents.append(text.get_window_extent(renderer))
+    cut = Bbox.union([*boxes, *extents]).padded(6)
+    x0, y0 = np.floor(cut.x0), np.floor(cut.y0)
+    W, H = fig.canvas.get_width_height()
+    w, h = np.ceil(cut.x1) - x0, np.ceil(cut.y1) - y0
+    for ax in axes:                            # the positions drawn (3D axes: the square one)
+        p = ax.get_position()
+        ax.set_position((((p.x0 * W - x0) / w), (p.y0 * H - y0) / h, p.width * W / w,
+                         p.height * H / h))
+    tx, ty = text.get_position()
+    text.set_position(((tx * W - x0) / w, (ty * H - y0) / h))
+    fig.set_size_inches(w / fig.dpi, h / fig.dpi)
 
 
 def _drawn(ax, x):
