@@ -31,6 +31,19 @@ _XLABEL, _YLABEL, _Y2LABEL = (0.5, -0.1), (-0.1, 0.5), (1.1, 0.5)
 _PNG = {"compress_level": 1}
 
 
+def _write_png(canvas, path):
+    """The canvas's pixels as an RGB PNG: every figure here is opaque (white behind), so the alpha
+    channel would be 255 throughout, and without it the encoding takes about half the time."""
+    from matplotlib import __version__
+    from PIL import Image, PngImagePlugin
+
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{__version__}, https://matplotlib.org/")
+    dpi = canvas.figure.dpi
+    rgb = np.ascontiguousarray(np.asarray(canvas.buffer_rgba())[..., :3])
+    Image.fromarray(rgb).save(path, format="png", dpi=(dpi, dpi), pnginfo=info, **_PNG)
+
+
 def _time_axes(ax):
     """A time-history axes laid out by hand: the title at the top (not moved clear of the tick
     labels, which the fixed margins keep away from it) and the axis labels placed."""
@@ -114,8 +127,7 @@ class _TimeFigure:
         finally:
             for a in drawn:
                 a.set_visible(True)
-        self.plt.imsave(path, np.asarray(canvas.buffer_rgba()), origin="upper", dpi=fig.dpi,
-                        pil_kwargs=_PNG)
+        _write_png(canvas, path)
 
     def close(self):
         self.plt.close(self.fig)
@@ -195,13 +207,13 @@ def _shapes(plt, f, n, snaps, case, outdir):
     hi = np.max([x.max(axis=0) for x in shapes], axis=0)
     c, span = 0.5 * (lo + hi), np.maximum(hi - lo, 0.05 * ext)
     lo, hi = c - 0.5 * span, c + 0.5 * span
-    titles = [f"{case}: t = {t[k] * 1e3:.2f} ms\ndeformation x {scale:.3g} (rigid translation "
-              "removed)" for k in ks]
-    frame = _ShapeFrame(plt, Poly3DCollection, shapes, cells, umax, lo, hi, titles)
+    heads = [f"{case}: t = {t[k] * 1e3:.2f} ms" for k in ks]
+    frame = _ShapeFrame(plt, Poly3DCollection, shapes, cells, umax, lo, hi, heads,
+                        f"deformation x {scale:.3g} (rigid translation removed)")
     out = []
-    for k, x, u, title in zip(ks, shapes, un, titles):
+    for k, x, u, head in zip(ks, shapes, un, heads):
         p = outdir / f"shape_{t[k] * 1e3:.2f}ms.png"
-        frame.save(x, u[cells].mean(axis=1), title, p)
+        frame.save(x, u[cells].mean(axis=1), head, p)
         out.append(p)
     frame.close()
     return out
@@ -216,11 +228,12 @@ def _view(span):
 class _ShapeFrame:
     """One figure for the deformed shapes: 3D axes with equal aspect in the box [lo, hi], zoomed
     until the union of ``shapes`` (each (n, 3)) fills the figure, a colour bar of |u - mean u| from
-    0 to umax, and a title (one of ``titles``). The figure is then cut to the bodies, the colour
-    bar and the widest title, and its frame (colour bar, white axes) drawn once and kept:
-    :meth:`save` draws one shape and its title over a copy of it and saves the canvas."""
+    0 to umax, and a two-line title: one of ``heads`` over ``tail``. The figure is then cut to the
+    bodies, the colour bar and the widest title, and its frame (colour bar, white axes, the
+    title's second line) drawn once and kept: :meth:`save` draws one shape and the title's first
+    line over a copy of it and saves the canvas."""
 
-    def __init__(self, plt, Poly3DCollection, shapes, cells, umax, lo, hi, titles):
+    def __init__(self, plt, Poly3DCollection, shapes, cells, umax, lo, hi, heads, tail):
         span = hi - lo
         self.plt, self.cells = plt, cells
         self.fig = fig = plt.figure(figsize=(7.0, 3.6), dpi=100)
@@ -244,35 +257,44 @@ class _ShapeFrame:
         box = _drawn(ax, every)
         cax = fig.add_axes((box.x1 / W + 0.02, box.y0 / H, 0.02, box.height / H))
         fig.colorbar(pc, cax=cax, label="|u - mean u| (m)")
-        self.title = fig.text(0.5 * (box.x0 + box.x1) / W, box.y1 / H + 0.01, "", ha="center",
-                              va="bottom", fontsize=9)
-        _cut(fig, [box, cax.get_tightbbox(fig.canvas.get_renderer())], self.title, titles, (ax, cax))
+        # the whole title (laid out, never drawn), its second line (drawn in the frame) and its
+        # first line (drawn for each shape, its top where the whole title's is)
+        at = (0.5 * (box.x0 + box.x1) / W, box.y1 / H + 0.01)
+        self.tail = tail
+        self.title, self.second, self.first = (
+            fig.text(*at, s, ha="center", va=va, fontsize=9)
+            for s, va in (("", "bottom"), ("\n" + tail, "bottom"), ("", "top")))
+        _cut(fig, [box, cax.get_tightbbox(fig.canvas.get_renderer())], self.title,
+             [f"{h}\n{tail}" for h in heads], (ax, cax), (self.title, self.second, self.first))
         self.title.set_text("")
         pc.set_visible(False)                  # the frame without the body (the axes' projection
         fig.canvas.draw()                      # matrix set by this draw serves every shape)
         self.frame = fig.canvas.copy_from_bbox(fig.bbox)
         pc.set_visible(True)
 
-    def save(self, x, colour, title, path):
+    def save(self, x, colour, head, path):
         canvas = self.fig.canvas
         self.pc.set_verts(x[self.cells])
         self.pc.set_array(colour)
-        self.title.set_text(title)
+        self.title.set_text(f"{head}\n{self.tail}")
+        top = self.title.get_window_extent(canvas.get_renderer()).y1
+        self.title.set_text("")
+        self.first.set_y(top / canvas.get_width_height()[1])
+        self.first.set_text(head + "\n")     # the empty line keeps the two-line spacing
         canvas.restore_region(self.frame)
         self.pc.do_3d_projection()             # the depth sort, as the 3D axes' draw does it
         self.ax.draw_artist(self.pc)
-        self.fig.draw_artist(self.title)
-        self.plt.imsave(path, np.asarray(canvas.buffer_rgba()), origin="upper", dpi=self.fig.dpi,
-                        pil_kwargs=_PNG)
+        self.fig.draw_artist(self.first)
+        _write_png(canvas, path)
 
     def close(self):
         self.plt.close(self.fig)
 
 
-def _cut(fig, boxes, text, texts, axes):
+def _cut(fig, boxes, text, texts, axes, labels):
     """Resize ``fig`` to the union of ``boxes`` (display pixels) and of ``text`` showing each of
-    ``texts``, padded by 6 pixels, moving ``axes`` and ``text`` so that nothing moves against
-    the others: the whole pixels left and below the cut are dropped."""
+    ``texts``, padded by 6 pixels, moving ``axes`` and the figure texts ``labels`` so that nothing
+    moves against the others: the whole pixels left and below the cut are dropped."""
     from matplotlib.transforms import Bbox
 
     renderer = fig.canvas.get_renderer()
@@ -288,8 +310,9 @@ def _cut(fig, boxes, text, texts, axes):
         p = ax.get_position()
         ax.set_position((((p.x0 * W - x0) / w), (p.y0 * H - y0) / h, p.width * W / w,
                          p.height * H / h))
-    tx, ty = text.get_position()
-    text.set_position(((tx * W - x0) / w, (ty * H - y0) / h))
+    for label in labels:
+        tx, ty = label.get_position()
+        label.set_position(((tx * W - x0) / w, (ty * H - y0) / h))
     fig.set_size_inches(w / fig.dpi, h / fig.dpi)
 
 
