@@ -19,6 +19,16 @@ def _plt():
     return plt
 
 
+def _figure(**kw):
+    """A figure drawn by Agg, outside pyplot (no figure manager, no global backend switch)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**kw)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 #: margins of the time-history figures (figure fractions): fixed, so that no layout engine has to
 #: measure every tick label of every figure (the value axes write at most 4 digits, with a power
 #: of ten above them: ``_SCI``); the right one leaves room for an overlay's axis
@@ -59,7 +69,6 @@ def plot_results(h5path, outdir) -> list[Path]:
     """Write ``probe_<name>.png`` per probe, ``force_balance.png`` and ``shape_<t>.png`` per
     snapshot; return the paths. The time histories are drawn into one figure in turn (its
     artists updated, not rebuilt), and so are the shapes."""
-    plt = _plt()
     outdir = Path(outdir)
     written = []
     with open_results(h5path) as f:
@@ -70,15 +79,14 @@ def plot_results(h5path, outdir) -> list[Path]:
         units = json.loads(f.attrs.get("probe_units", "{}"))
         probes = {name: f["probes"][name][:n] for name in f.get("probes", {})}
         if probes or "balance" in f:
-            histories = _TimeFigure(plt)
+            histories = _TimeFigure()
             if probes:
                 written += _probe_plots(histories, probes, overlays, units, t_ms, case, outdir)
             if "balance" in f:
                 written.append(_force_plot(histories, f, n, t_ms, case, outdir))
-            histories.close()
         snaps = json.loads(f.attrs.get("snapshots", "[]"))
         if snaps and "structure/u" in f and "structure/cells" in f:
-            written += _shapes(plt, f, n, snaps, case, outdir)
+            written += _shapes(f, n, snaps, case, outdir)
     return written
 
 
@@ -88,9 +96,9 @@ class _TimeFigure:
     once for each right margin and kept: :meth:`save` draws the rest over a copy of it, in the
     order a full draw has (the axes' background, the time axis, then everything else)."""
 
-    def __init__(self, plt):
-        self.plt = plt
-        self.fig, self.ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    def __init__(self):
+        self.fig = _figure(figsize=(6.4, 3.6), dpi=110)
+        self.ax = self.fig.subplots()
         _time_axes(self.ax)
         self._twin = None
         self._frames = {}
@@ -128,9 +136,6 @@ class _TimeFigure:
             for a in drawn:
                 a.set_visible(True)
         _write_png(canvas, path)
-
-    def close(self):
-        self.plt.close(self.fig)
 
 
 def _probe_plots(hist, probes, overlays, units, t_ms, case, outdir):
@@ -183,7 +188,7 @@ def _force_plot(hist, f, n, t_ms, case, outdir):
     return p
 
 
-def _shapes(plt, f, n, snaps, case, outdir):
+def _shapes(f, n, snaps, case, outdir):
     """One PNG per snapshot: the body with its deformation (rigid translation removed) magnified
     to 5 % of its largest extent, coloured by |u - mean u|, all in one frame: the bounding box
     of the deformed shapes, zoomed until they fill the figure."""
@@ -208,14 +213,13 @@ def _shapes(plt, f, n, snaps, case, outdir):
     c, span = 0.5 * (lo + hi), np.maximum(hi - lo, 0.05 * ext)
     lo, hi = c - 0.5 * span, c + 0.5 * span
     heads = [f"{case}: t = {t[k] * 1e3:.2f} ms" for k in ks]
-    frame = _ShapeFrame(plt, Poly3DCollection, shapes, cells, umax, lo, hi, heads,
+    frame = _ShapeFrame(Poly3DCollection, shapes, cells, umax, lo, hi, heads,
                         f"deformation x {scale:.3g} (rigid translation removed)")
     out = []
     for k, x, u, head in zip(ks, shapes, un, heads):
         p = outdir / f"shape_{t[k] * 1e3:.2f}ms.png"
         frame.save(x, u[cells].mean(axis=1), head, p)
         out.append(p)
-    frame.close()
     return out
 
 
@@ -233,10 +237,10 @@ class _ShapeFrame:
     title's second line) drawn once and kept: :meth:`save` draws one shape and the title's first
     line over a copy of it and saves the canvas."""
 
-    def __init__(self, plt, Poly3DCollection, shapes, cells, umax, lo, hi, heads, tail):
+    def __init__(self, Poly3DCollection, shapes, cells, umax, lo, hi, heads, tail):
         span = hi - lo
-        self.plt, self.cells = plt, cells
-        self.fig = fig = plt.figure(figsize=(7.0, 3.6), dpi=100)
+        self.cells = cells
+        self.fig = fig = _figure(figsize=(7.0, 3.6), dpi=100)
         self.ax = ax = fig.add_axes((0.0, 0.0, 1.0, 1.0), projection="3d")
         self.pc = pc = Poly3DCollection(shapes[0][cells], linewidths=0.1, edgecolors="k")
         pc.set_cmap("viridis")
@@ -286,9 +290,6 @@ class _ShapeFrame:
         self.ax.draw_artist(self.pc)
         self.fig.draw_artist(self.first)
         _write_png(canvas, path)
-
-    def close(self):
-        self.plt.close(self.fig)
 
 
 def _cut(fig, boxes, text, texts, axes, labels):
