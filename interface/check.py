@@ -272,6 +272,12 @@ def _check_fields(spec, n: int, var: dict, rep: Report) -> bool:
             rep.errors.append("needs at least one of the inputs "
                               + " or ".join(f"'{first_name(spec.field(g))}'" for g in group)
                               + " (or their packed channels)")
+    for group in spec.together:
+        have = [g for g in group if g in reals or g in channel_only]
+        if have and len(have) < len(group):
+            rep.warnings.append(f"'{first_name(spec.field(have[0]))}' without "
+                                + " and ".join(f"'{first_name(spec.field(g))}'" for g in group if g not in have)
+                                + ": a host uses these outputs together only, so it ignores them")
     if rep.array_only:
         rep.warnings.append("array-only fields (contract 1.5): " + ", ".join(rep.array_only)
                             + ": no Real variables, a host moves them through their packed (or "

@@ -44,7 +44,7 @@ __all__ = ["Field", "Role", "ROLES", "STRUCTURE", "FLUID", "variable_names", "fi
            "split_address", "join_address", "parse_bounds", "bounds_problem", "channel_kind",
            "MAX_ARRAY_BYTES", "max_items"]
 
-CONTRACT_VERSION = "1.5"
+CONTRACT_VERSION = "1.6"
 
 #: SI unit definitions used by the contract: name -> exponents (kg, m, s).
 UNITS = {
@@ -96,7 +96,8 @@ class Field:
 class Role:
     """A role an FMU can play: which count variable sizes it and which fields it has.
 
-    ``one_of`` lists groups of optional fields of which at least one must be present.
+    ``one_of`` lists groups of optional fields of which at least one must be present;
+    ``together`` groups of optional fields that a host uses only all at once.
     """
 
     name: str
@@ -104,6 +105,7 @@ class Role:
     item: str
     fields: tuple[Field, ...]
     one_of: tuple[tuple[str, ...], ...] = field(default=())
+    together: tuple[tuple[str, ...], ...] = field(default=())
 
     def field(self, name: str) -> Field:
         for f in self.fields:
@@ -189,6 +191,12 @@ FLUID = Role(
            "total pressure on the element (incident + scattered [+ image]), positive in compression"),
         _f("p_inc", "item", "output", "continuous", "Pa", False, "incident pressure"),
         _f("p_sca", "item", "output", "continuous", "Pa", False, "scattered pressure"),
+        # the look-ahead of the pressure (contract 1.6, optional, both or neither)
+        _f("p_instant", "item", "output", "continuous", "Pa", False,
+           "the part of p that follows the incident field at the output time alone (p_inc and the "
+           "dashpot of the incident velocity, p_inc - rho c u_inc.nc): p - p_instant is continuous"),
+        _f("p_instant_next", "item", "output", "continuous", "Pa", False,
+           "p_instant at the end of a next step as long as the last one; NaN before the first step"),
         _f("cavitating", "item", "output", "continuous", "1", False,
            "1 where the cavitation floor clips the total pressure, else 0"),
         _f("W_fluid", "scalar", "output", "continuous", "J", False,
@@ -218,6 +226,7 @@ FLUID = Role(
           for c in "xyz"),
     ),
     one_of=(("u", "un"), ("v", "vn")),
+    together=(("p_instant", "p_instant_next"),),
 )
 
 ROLES = {"structure": STRUCTURE, "fluid": FLUID}

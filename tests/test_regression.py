@@ -7,7 +7,8 @@ one machine (AMD EPYC, AVX2 + FMA), which is the spread another x86-64 machine a
 * OpenBLAS kernel families (OPENBLAS_CORETYPE = Prescott, Nehalem, Sandybridge vs the default
   Haswell/Zen kernels: different SIMD widths, with and without FMA, so a different summation order
   in every BLAS product): at most 2.6e-7 of peak (longitudinal mid-length radial, Prescott;
-  transverse 4.7e-8);
+  transverse 4.7e-8; the structure-first series, whose loads take the fluid's look-ahead: 1.6e-7,
+  Nehalem);
 * the mesh moved by 2e-16 x N(0, 1) relative per coordinate (a different last bit in the
   generator's arithmetic): at most 1.3e-9;
 * one vs two BLAS threads, NUMBA_CPU_NAME=generic vs host: bit-identical.

@@ -77,6 +77,7 @@ class Order:
     needs_rate = False           # ``scattered`` takes du_s/dt
     matvecs = 2                  # dense N x N mat-vecs per sub-step (docs/daa.md §4.5)
     integrates_complement = False   # integrates a reduced operator's complement (local or lam_c; daa1, daa2)
+    dashpot = True               # p_s holds rho c u_s with no delay (all but vma): its jumps are u_s's
 
     def __init__(self, fluid):
         self.f = fluid
@@ -113,6 +114,7 @@ class VMA(Order):
     name = "vma"
     integrates = False
     needs_rate = True
+    dashpot = False
 
     def scattered(self, st, us, xis, dudt):
         b = self.basis

@@ -25,11 +25,12 @@ Param = _params.Param
 
 class DAAFluidSlave(_base.UnitSlave):
     role = "fluid"
-    optional_fields = ("u", "v", "un", "vn", "p_inc", "p_sca", "cavitating", "W_fluid", "rho", "c",
+    optional_fields = ("u", "v", "un", "vn", "p_inc", "p_sca", "p_instant", "p_instant_next", "cavitating",
+                       "W_fluid", "rho", "c",
                        "added_mass_tt", "added_mass_tr", "added_mass_rr", "operator_modes",
                        "bubble_radius", "bubble_x", "bubble_y", "bubble_z")
-    outputs = {"p": "p", "p_inc": "p_inc", "p_sca": "p_sca", "cavitating": "cavitating",
-               "W_fluid": "work"}
+    outputs = {"p": "p", "p_inc": "p_inc", "p_sca": "p_sca", "p_instant": "p_instant",
+               "p_instant_next": "p_instant_next", "cavitating": "cavitating", "W_fluid": "work"}
     parameters = (
         Param("order", "daa2", "", "fluid model: pwa (plane wave), vma (virtual mass), daa1, daa2 (paper eq. 20), "
               "cdaa2 (curvature-corrected DAA2, exact for the sphere's n = 0, 1), daa2d (curvature in the "

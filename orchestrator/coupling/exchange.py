@@ -26,6 +26,11 @@ class LoadMap:
         self.f_s = np.zeros((structure.n, 3))
         self._g_s = -(As[:, None] * ns)        # structure force per unit pressure, m2
         self.p_f = None
+        #: the fluid offers the pressure's look-ahead (contract 1.6: p_instant, p_instant_next)
+        self.instant = fluid.has("p_instant") and fluid.has("p_instant_next")
+        #: its p_instant and p_instant_next (Pa) last read, None without them
+        self.p_instant = self.p_instant_next = None
+        self._predicted = None                # scratch: the loads of a predicted pressure
 
     @property
     def load_force(self) -> np.ndarray | None:
@@ -45,23 +50,42 @@ class LoadMap:
         self.structure.set("p" if self.use_pressure else "f", self.current() if values is None else values)
         self.timers.exchange += time.perf_counter() - tic
 
+    def send_predicted(self, p_f) -> None:
+        """Map a predicted fluid pressure p_f (Pa) and set the structure's load input to it; the
+        current loads (``current``, ``load_force``) stay those of the pressure last read."""
+        tic = time.perf_counter()
+        if self._predicted is None:
+            self._predicted = (np.zeros_like(self.p_s), np.zeros_like(self.f_s))
+        p_s, f_s = self._predicted
+        self._map(p_f, p_s, f_s)
+        self.timers.mapping += time.perf_counter() - tic
+        self.send(p_s if self.use_pressure else f_s)
+
     def transfer(self, *, send=True) -> None:
-        """Read the fluid's pressure, map it, and (``send``) set the structure's load input."""
+        """Read the fluid's pressure (and its look-ahead, when it has one), map it, and (``send``)
+        set the structure's load input."""
         tic = time.perf_counter()
         self.p_f = self.fluid.get("p")
+        if self.instant:
+            self.p_instant = self.fluid.get("p_instant")
+            self.p_instant_next = self.fluid.get("p_instant_next")
         t1 = time.perf_counter()
-        if self.use_pressure:
-            self.maps.pressure_to_structure(self.p_f, out=self.p_s)
-        elif self.loads == "conservative":
-            self.maps.forces_to_structure(self.p_f, out=self.f_s)
-        else:  # consistent pressure applied as fixed-direction forces
-            self.maps.pressure_to_structure(self.p_f, out=self.p_s)
-            np.multiply(self._g_s, self.p_s[:, None], out=self.f_s)
+        self._map(self.p_f, self.p_s, self.f_s)
         t2 = time.perf_counter()
         self.timers.exchange += t1 - tic
         self.timers.mapping += t2 - t1
         if send:
             self.send()
+
+    def _map(self, p_f, p_s, f_s) -> None:
+        """The loads of the fluid pressure p_f into p_s or f_s, whichever the structure takes."""
+        if self.use_pressure:
+            self.maps.pressure_to_structure(p_f, out=p_s)
+        elif self.loads == "conservative":
+            self.maps.forces_to_structure(p_f, out=f_s)
+        else:  # consistent pressure applied as fixed-direction forces
+            self.maps.pressure_to_structure(p_f, out=p_s)
+            np.multiply(self._g_s, p_s[:, None], out=f_s)
 
 
 class MotionMap:

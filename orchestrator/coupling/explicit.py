@@ -18,8 +18,12 @@ step (velocity V, displacement U + (tau - t_n) V) needs:
     U = u_n - (dt/2) (v_n - v_{n-1})        (so U + dt/2 V = u_n + dt/2 v_n, U + dt V = the
                                              Adams-Bashforth displacement u_n + dt (3 v_n - v_{n-1})/2)
 
-Structure first: the structure gets the loads extrapolated, L = 2 L_n - L_{n-1} (the mapped p_s or
-f_s; the map is linear, so this is the map of 2 p_n - p_{n-1}).
+Structure first: the structure gets the loads of the extrapolated pressure, P = 2 p_n - p_{n-1}
+(the mapped p_s or f_s). A fluid that offers the pressure's look-ahead (contract 1.6: ``p_instant``
+K, the part of p that follows the incident field at the output time alone, and ``p_instant_next``,
+K at the end of a next step of the same length) has the jumps a front puts into p extrapolated
+exactly: P = K_{n+1} + 2 (p_n - K_n) - (p_{n-1} - K_{n-1}), the remainder p - K being continuous
+(docs/coupling.md §3.3); when the step's length changes, or before the first step, 2 p_n - p_{n-1}.
 
 The corrector is the other unit's step: every prediction starts again from the actual last two
 steps, never from a previous prediction, so the fluid's displacement cannot drift from the
@@ -30,6 +34,7 @@ predictor); the limits, defaults and validation of every scheme are in :mod:`.sc
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -37,6 +42,8 @@ import numpy as np
 from .scheme import StepReport
 
 SERIAL = ("fluid_first", "structure_first")
+#: the load predictor's memory: step n-1's fluid pressure, its look-ahead part K and the step's length
+LOAD_MEMORY = ("p_prev", "K_prev", "dt_prev")
 
 
 class Extrapolation:
@@ -55,7 +62,10 @@ class Extrapolation:
         return {k: None if v is None else v.copy() for k, v in self.memory.items()}
 
     def set_state(self, state: dict) -> None:
-        self.memory = {k: None if v is None else v.copy() for k, v in state.items()}
+        """Restore ``get_state``'s memory; a key it lacks (a state saved by another version) is None,
+        as before the first step."""
+        self.memory = {k: None if state.get(k) is None else np.array(state[k], copy=True)
+                       for k in self.memory}
 
     def _linear(self, x, key):
         """2 x - x_prev into new scratch (x_prev = x on the first step); x becomes x_prev."""
@@ -87,10 +97,29 @@ class Extrapolation:
         """The velocity last sent to the fluid by :meth:`send_motion` (scratch)."""
         return self._V
 
-    def send_loads(self, master) -> None:
-        """Send the structure L = 2 L_n - L_{n-1} (the map of 2 p_n - p_{n-1})."""
-        self.p_loads = self._linear(master.p_f, "p_prev")
-        master.load_map.send(self._linear(master.load_map.current(), "L_prev"))
+    def send_loads(self, master, dt: float) -> None:
+        """Send the structure the loads of the extrapolated pressure (``p_loads``, Pa): with the
+        fluid's look-ahead K (``LoadMap.p_instant``, ``p_instant_next``) and a step as long as the
+        last, K_{n+1} + 2 (p_n - K_n) - (p_{n-1} - K_{n-1}); else 2 p_n - p_{n-1}."""
+        mem, loads = self.memory, master.load_map
+        p, K, K_next = master.p_f, loads.p_instant, loads.p_instant_next
+        last_dt = mem["dt_prev"]
+        ahead = (K is not None and mem["K_prev"] is not None and last_dt is not None
+                 and abs(float(last_dt) - dt) <= 1e-9 * dt and math.isfinite(K_next.sum()))
+        if ahead:
+            r_prev = mem["p_prev"] - mem["K_prev"]
+            P = p - K
+            P *= 2.0
+            P -= r_prev
+            P += K_next
+            np.copyto(mem["p_prev"], p)
+            np.copyto(mem["K_prev"], K)
+        else:
+            P = self._linear(p, "p_prev")
+            mem["K_prev"] = None if K is None else K.copy()
+        mem["dt_prev"] = np.array(dt)
+        self.p_loads = P
+        loads.send_predicted(P)
 
 
 class ExplicitScheme:
@@ -122,7 +151,7 @@ class SerialExplicit(ExplicitScheme):
         self.sequence, self.predictor = sequence, predictor
         #: True when the structure gets the pressure at t + dt for the step's end (else the one at t)
         self.fluid_first = sequence == "fluid_first"
-        self.extrapolation = Extrapolation(("v_prev",) if self.fluid_first else ("L_prev", "p_prev"))
+        self.extrapolation = Extrapolation(("v_prev",) if self.fluid_first else LOAD_MEMORY)
 
     def loaded_pressure(self, p_new, p_old):
         """The fluid pressure (Pa) behind the load the structure got for the end of the step just
@@ -152,7 +181,7 @@ class SerialExplicit(ExplicitScheme):
             motion.accept(send=not predict)
         else:
             if predict:
-                self.extrapolation.send_loads(master)
+                self.extrapolation.send_loads(master, dt)
             tic = time.perf_counter()
             s.do_step(t, dt)
             timers.structure += time.perf_counter() - tic

@@ -5,7 +5,8 @@ One communication step, ``predictor = "linear"`` (the default):
     the fluid gets the structure motion extrapolated as in the serial fluid-first scheme,
         V = 2 v_n - v_{n-1},  U = u_n - dt/2 (v_n - v_{n-1});
     the structure gets the loads extrapolated as in the serial structure-first scheme,
-        L = 2 L_n - L_{n-1};
+        the loads of P = 2 p_n - p_{n-1}, or with a fluid's look-ahead K (contract 1.6)
+        P = K_{n+1} + 2 (p_n - K_n) - (p_{n-1} - K_{n-1}) (:class:`.explicit.Extrapolation`);
     fluid.doStep and structure.doStep run concurrently, each in its unit's worker thread (the
     kernels of numpy, BLAS and numba release the GIL, so the units' heavy parts overlap);
     then the new pressure is mapped to loads and the new motion to the fluid elements (used by the
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import time
 
-from .explicit import ExplicitScheme, Extrapolation
+from .explicit import LOAD_MEMORY, ExplicitScheme, Extrapolation
 from .scheme import StepReport
 
 
@@ -34,7 +35,7 @@ class ParallelExplicit(ExplicitScheme):
 
     def __init__(self, predictor: str = "linear"):
         self.predictor = predictor
-        self.extrapolation = Extrapolation(("v_prev", "L_prev", "p_prev"))
+        self.extrapolation = Extrapolation(("v_prev", *LOAD_MEMORY))
 
     def loaded_pressure(self, p_new, p_old):
         """The fluid pressure (Pa) behind the load the structure got: the one at t, or its
@@ -47,7 +48,7 @@ class ParallelExplicit(ExplicitScheme):
         tic = time.perf_counter()
         if self.predictor != "none":
             self.extrapolation.send_motion(motion, dt)
-            self.extrapolation.send_loads(master)
+            self.extrapolation.send_loads(master, dt)
         else:
             motion.send()
             loads.send()

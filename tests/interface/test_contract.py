@@ -130,6 +130,21 @@ def test_check_rejects_broken_fmus(ours, tmp_path, kind):
     _assert_refused(ours["structure"], tmp_path, kind, *CASES[kind], cli=kind == "missing")
 
 
+def test_check_warns_of_a_look_ahead_half(fmu_cache, tmp_path):
+    """p_instant without p_instant_next (contract 1.6: both or neither) is reported, not refused,
+    and the master then uses neither."""
+    def drop(x):
+        return re.sub(r'<ScalarVariable name="(?:packed\.|memory\.)?p_instant_next[^"]*".*?</ScalarVariable>',
+                      "", x, flags=re.S)
+    from fmus.geometry.generators import sphere
+    daa = build_fmu("daa_fluid", sphere(1.0, 96), fmu_cache)
+    rep = check_fmu(daa, "fluid")
+    assert rep.ok and not any("p_instant" in w for w in rep.warnings), rep.text()
+    half = check_fmu(_mutated(daa, tmp_path / "half.fmu", drop), "fluid")
+    assert half.ok, half.text()
+    assert any("'p_instant[1]' without 'p_instant_next[1]'" in w for w in half.warnings), half.text()
+
+
 def test_two_fmus_in_one_process_run_their_own_code(fmu_cache):
     a = Unit(build_fmu("rigid_body", plate(1.0, 1.0, 2, 2, normal=(-1, 0, 0)), fmu_cache),
              "structure", name="a")

@@ -243,3 +243,46 @@ def test_cdaa2_free_rigid_sphere_motion_is_exact(sphere600):
     assert np.abs(vs / scale - V).max() < 0.01 * v_inf
     xs = np.cumsum(vs) * dt_a * A_S / C                    # the body displacement (rectangle rule)
     assert xs[-1] == pytest.approx(X[-1] * P0 * A_S / (RHO * C**2), rel=0.01)
+
+
+@pytest.fixture(scope="module")
+def sphere216():
+    m = sphere(A_S, 216, kind="quad")
+    return m, added_mass_operator(m)
+
+
+@pytest.mark.parametrize("order", ["pwa", "daa2", "vma"])
+def test_look_ahead_carries_the_front(sphere216, order):
+    """p_instant (the terms of p that follow the incident field at the output time alone) and
+    p_instant_next (the same one step ahead) on the fixed sphere under a step wave:
+
+    * NaN ahead before the first step; each step's p_instant_next is the next step's p_instant
+      (same integrals, another rounding: 1e-12);
+    * pwa on a wall at rest is p_instant exactly (p = p_inc - rho c u_i), vma's is p_inc alone;
+    * the remainder p - p_instant is continuous: its largest change in one step is a small part of
+      p's, which the front makes jump by up to 2 P0 on the panels it reaches (measured, daa2 at
+      dt = 0.01 a/c: 1.5e-2 of p's largest change; bound 0.05). vma's scattered part is a backward
+      difference of u_s, a spike where the front arrives, so only its p_inc is known ahead."""
+    mesh, op = sphere216
+    f = DAAFluid(mesh, rho=RHO, c=C, order=order, wave=step_wave())
+    f.assemble(operator=op).initialize(0.0)
+    assert np.isnan(f.p_instant_next).all()
+    dt, z = 0.01 * A_S / C, np.zeros((mesh.n_cells, 3))
+    p, r, ahead = [f.p.copy()], [f.p - f.p_instant], None
+    for n in range(150):
+        f.step(n * dt, dt, z, z)
+        if ahead is not None:
+            np.testing.assert_allclose(f.p_instant, ahead, rtol=1e-12, atol=1e-9 * P0)
+        ahead = f.p_instant_next.copy()
+        p.append(f.p.copy())
+        r.append(f.p - f.p_instant)
+    jump_p = np.abs(np.diff(p, axis=0)).max()
+    jump_r = np.abs(np.diff(r, axis=0)).max()
+    print(order, jump_p / P0, jump_r / P0, jump_r / jump_p)
+    assert jump_p > P0                          # the front did arrive within the run
+    if order == "pwa":
+        np.testing.assert_allclose(f.p, f.p_instant, rtol=1e-12, atol=1e-9 * P0)
+    elif order == "vma":
+        np.testing.assert_array_equal(f.p_instant, f.p_inc)
+    else:
+        assert jump_r < 0.05 * jump_p
