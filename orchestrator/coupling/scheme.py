@@ -15,17 +15,18 @@ Theory: docs/coupling.md.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 SCHEMES = ("explicit", "implicit")
-#: which unit steps first; "parallel": both at once (explicit only)
-SEQUENCES = ("fluid_first", "structure_first", "parallel")
+#: which unit steps first; "parallel": both at once (explicit only); "auto": parallel where it is as
+#: accurate and far from its stability limit, else fluid first (:func:`choose_sequence`)
+SEQUENCES = ("auto", "fluid_first", "structure_first", "parallel")
 PREDICTORS = ("none", "linear")
 DEFAULT_SCHEME = "explicit"
-DEFAULT_SEQUENCE = "fluid_first"
+DEFAULT_SEQUENCE = "auto"
 
 
 def default_predictor(scheme: str) -> str:
@@ -55,7 +56,7 @@ def coupling_problem(scheme: str, sequence: str, predictor: str) -> tuple[str, s
         return "sequence", f"expected one of {_names(SEQUENCES)}, got {sequence!r}"
     if predictor not in PREDICTORS:
         return "predictor", f"expected one of {_names(PREDICTORS)}, got {predictor!r}"
-    if scheme == "implicit" and sequence != "fluid_first":
+    if scheme == "implicit" and sequence not in ("fluid_first", "auto"):
         return "sequence", (f"{sequence!r} needs scheme = 'explicit': implicit coupling iterates the "
                             "fluid first, and a converged step is the same fixed point in either "
                             "order (docs/coupling.md §4)")
@@ -111,12 +112,41 @@ class CouplingScheme(Protocol):
         """The scheme's summary of the run so far (summary.json ``coupling``)."""
 
 
+def choose_sequence(spec, structure, fluid, dt=None) -> tuple[str, str]:
+    """``sequence = "auto"``: the sequence to run and why (docs/coupling.md §3.3).
+
+    "parallel" when the coupling is explicit with the linear predictor, the fluid offers the
+    pressure's look-ahead (contract 1.6: p_instant, p_instant_next; with it the parallel scheme is
+    second order across fronts) and the dashpot number a = rho c dt / m is below half the parallel
+    scheme's limit (where it would not even warn); else "fluid_first", whose limit is 2.4 times
+    wider. A ``spec`` naming its sequence keeps it. ``dt``: the longest communication step (s)."""
+    if spec.sequence != "auto":
+        return spec.sequence, "set in the case"
+    if spec.scheme != "explicit":
+        return "fluid_first", "implicit coupling iterates the fluid first"
+    if spec.predictor != "linear":
+        return "fluid_first", f"predictor = {spec.predictor!r}"
+    if not (fluid.has("p_instant") and fluid.has("p_instant_next")):
+        return "fluid_first", "the fluid has no look-ahead of its pressure (p_instant, p_instant_next)"
+    info = stability(replace(spec, sequence="parallel"), structure, fluid, dt=dt)
+    a, limit = info["dashpot_number"], info["limit"]
+    if a is None:
+        return "fluid_first", "the stability of the parallel scheme is not estimated (" + info["note"] + ")"
+    if a >= limit / 2:
+        return "fluid_first", (f"rho*c*dt/m = {a:.3g}, not below half the parallel scheme's limit "
+                               f"{limit:.3g}")
+    return "parallel", f"rho*c*dt/m = {a:.3g} < {limit / 2:.3g}, half the parallel scheme's limit"
+
+
 def make_scheme(spec) -> CouplingScheme:
     """The scheme of a ``CouplingSpec`` (validated by the case reader with :func:`coupling_problem`
-    and :meth:`ImplicitOptions.problem`)."""
+    and :meth:`ImplicitOptions.problem`); ``sequence = "auto"`` must be chosen first
+    (:func:`choose_sequence`, which needs the units)."""
     problem = coupling_problem(spec.scheme, spec.sequence, spec.predictor)
     if problem is not None:
         raise ValueError(f"[coupling] {problem[0]}: {problem[1]}")
+    if spec.sequence == "auto" and spec.scheme == "explicit":
+        raise ValueError("[coupling] sequence = 'auto': choose it with choose_sequence first")
     if spec.scheme == "implicit":
         from .implicit import ImplicitCoupling, ImplicitOptions
         return ImplicitCoupling(ImplicitOptions(**spec.implicit))

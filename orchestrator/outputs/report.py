@@ -107,11 +107,15 @@ def final_diagnostics(master, diagnostics, steps: int):
 
 
 def format_diagnostics(summary: dict) -> str:
-    """The lines `undex run` prints after a run: structure step and scaling, rigid-body motion,
-    translational added mass, warnings."""
+    """The lines `undex run` prints after a run: the coupling, structure step and scaling,
+    rigid-body motion, translational added mass, warnings."""
     d = summary.get("diagnostics") or {}
     st, fl = d.get("structure") or {}, d.get("fluid") or {}
     out = []
+    c, why = summary.get("coupling") or {}, (summary.get("stability") or {}).get("sequence_choice", "")
+    if c.get("scheme"):
+        out.append(f"  coupling: {c['scheme']}, sequence {c.get('sequence')}, predictor {c.get('predictor')}"
+                   + (f" ({why})" if why.startswith("auto") else ""))
     parts = []
     if st.get("dt_stable"):
         parts.append(f"stable step {st['dt_stable']:.3g} s, {st['substeps_per_step']} sub-steps per "

@@ -8,6 +8,7 @@ the end (also when the run fails or is interrupted).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import sys
@@ -19,7 +20,7 @@ import h5py
 
 import interface.contract as contract_module
 
-from ..coupling.scheme import make_scheme, stability
+from ..coupling.scheme import choose_sequence, make_scheme, stability
 from ..errors import StabilityError, UnitError, UnitInputError
 from ..fmu import worker
 from ..fmu.cache import cache_root
@@ -44,10 +45,27 @@ class RunState:
 
 
 def make_master(case: Case, s, f) -> Master:
-    """The master coupling structure ``s`` and fluid ``f`` by the scheme ``case.coupling`` names."""
+    """The master coupling structure ``s`` and fluid ``f`` by the scheme ``case.coupling`` names
+    (``sequence = "auto"``: fluid first until :func:`choose_sequence` has seen the units)."""
     c = case.coupling
+    if c.sequence == "auto":
+        c = dataclasses.replace(c, sequence="fluid_first")
     return Master(s, f, scheme=make_scheme(c), loads=c.loads, support=c.support_radius,
                   normal_cos_min=c.normal_cos_min)
+
+
+def choose_case_sequence(case: Case, master: Master) -> tuple[Case, str]:
+    """``[coupling] sequence = "auto"`` chosen once the units are set up (their m_area, rho, c and
+    look-ahead outputs known): the case with the sequence it runs, the master's scheme made for it,
+    and why (``coupling.scheme.choose_sequence``). A case naming its sequence comes back as it is."""
+    c = case.coupling
+    sequence, why = choose_sequence(c, master.structure, master.fluid, dt=case.max_dt)
+    if c.sequence != "auto":
+        return case, why
+    case = dataclasses.replace(case, coupling=dataclasses.replace(c, sequence=sequence))
+    if sequence != "fluid_first" or c.scheme != "explicit":
+        master.scheme = make_scheme(case.coupling)     # no memory yet: nothing has stepped
+    return case, f"auto: {why}"
 
 
 def check_stability(case: Case, master: Master) -> dict:
@@ -166,7 +184,9 @@ def _run_locked(case: Case, t_wall: float, *, cache, progress, plots, paths, che
     try:
         _stop_check()
         master.setup(ps, pf, case.time.start)
+        case, why = choose_case_sequence(case, master)
         state.stability = check_stability(case, master)
+        state.stability["sequence_choice"] = why
         diagnostics = report.unit_diagnostics(master, case.coupling.dt)
         monitor = master.monitor = DivergenceMonitor(master)
         from ..outputs.recorder import Recorder

@@ -237,7 +237,7 @@ def test_case_is_frozen_and_replace_validates(tmp_path):
     assert (new.time.end, new.coupling.sequence, new.fluid.parameters["theta"]) == (
         2.0e-5, "structure_first", 2.0e-4)
     assert (case.time.end, case.coupling.sequence, case.fluid.parameters["theta"]) == (
-        1.0e-5, "fluid_first", 1.0e-4)
+        1.0e-5, "auto", 1.0e-4)
     assert new.n_steps == 20 and "# time.end = 2e-05  (Case.replace)" in new.text
     for changes, named in [({"time.end": -1.0}, "[time] end"),
                            ({"coupling.sequence": "sideways"}, "[coupling] sequence"),

@@ -137,3 +137,52 @@ def test_guardrail_refuses_beyond_the_parallel_limit(write_case, fmu_cache, tmp_
     assert "rho*c*dt/m = 0.3 >= 0.277" in out.stderr and "Traceback" not in out.stderr
     _, _, s = _run(write_case, fmu_cache, tmp_path, m, dt, "fluid_first", theta=2e-4, end=1e-4)
     assert s["status"] == "completed" and s["stability"]["limit"] == pytest.approx(2 / 3)
+
+
+class _Unit:
+    """A unit seen through ``has``/``get`` only (what choose_sequence reads)."""
+
+    def __init__(self, **fields):
+        self.fields = fields
+
+    def has(self, name):
+        return name in self.fields
+
+    def get(self, name):
+        return np.atleast_1d(self.fields[name])
+
+
+def _spec(**kw):
+    from orchestrator.run.case import CouplingSpec
+    return CouplingSpec(**{"dt": 1e-6, "sequence": "auto", **kw})
+
+
+@pytest.mark.parametrize("change, expected, why", [
+    ({}, "parallel", "< 0.138, half the parallel scheme's limit"),
+    ({"m": 1026 * 1528 * 1e-6 / 0.2}, "fluid_first", "0.2, not below half the parallel scheme's limit"),
+    ({"look_ahead": False}, "fluid_first", "no look-ahead"),
+    ({"m": None}, "fluid_first", "do not expose m_area"),
+    ({"scheme": "implicit", "predictor": "none"}, "fluid_first", "implicit"),
+    ({"predictor": "none"}, "fluid_first", "predictor = 'none'"),
+    ({"sequence": "structure_first"}, "structure_first", "set in the case"),
+])
+def test_auto_runs_parallel_only_where_it_is_safe(change, expected, why):
+    """sequence = "auto" (the default): parallel with the predictor, a fluid that offers the
+    look-ahead and a = rho c dt / m below half the parallel limit (0.1384); else fluid first.
+    The shipped cylinders: steel, h = 1 cm, a = 0.020."""
+    from orchestrator.coupling.scheme import choose_sequence
+    change = dict(change)
+    m, look = change.pop("m", 7850 * 0.01), change.pop("look_ahead", True)
+    s = _Unit(**({} if m is None else {"m_area": np.full(4, m)}))
+    f = _Unit(rho=1026.0, c=1528.0, **({"p_instant": 0, "p_instant_next": 0} if look else {}))
+    sequence, reason = choose_sequence(_spec(**change), s, f)
+    assert sequence == expected and why in reason, reason
+
+
+def test_auto_on_the_taylor_plate_is_serial(write_case, fmu_cache, tmp_path):
+    """The plane-wave FMU has no look-ahead: "auto" runs fluid first, and says why."""
+    path = write_case(taylor_case(M, 2e-7, order="auto", theta=THETA, end=2e-5), name="auto.toml")
+    summary = run_case(load_case(path, output_dir=tmp_path / "auto"), cache=fmu_cache, progress=False)
+    assert summary["status"] == "completed", summary["message"]
+    assert summary["coupling"]["sequence"] == "fluid_first"
+    assert "no look-ahead" in summary["stability"]["sequence_choice"]
