@@ -90,7 +90,9 @@ def compare(args, cache):
             tic = time.perf_counter()
             plot_results(last / "results.h5", last)
             times.append(time.perf_counter() - tic)
-        print("plots of one run: " + ", ".join(f"{x:.2f}" for x in times) + f" s (min {min(times[1:]):.2f})")
+        print("plots of one run: " + ", ".join(f"{x:.2f}" for x in times) + f" s (min "
+              f"{min(times[1:]):.2f}, median {statistics.median(times[1:]):.2f}; bench_plots.py "
+              "compares them with another revision's)")
 
 
 def _phases(summary):
