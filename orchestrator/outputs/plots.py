@@ -201,7 +201,7 @@ def _shapes(f, n, snaps, case, outdir):
     ext = np.ptp(x0, axis=0).max()
     U = f["structure/u"]
     ks = [int(np.argmin(np.abs(t - s))) for s in snaps]
-    d = [U[k] - w @ U[k] for k in ks]            # displacement less the mean (rigid) translation
+    d = [u - w @ u for u in (U[k] for k in ks)]  # displacement less the mean (rigid) translation
     un = [np.linalg.norm(dk, axis=1) for dk in d]
     umax = max(float(u.max()) for u in un)
     scale = 0.05 * ext / umax if umax > 0 else 1.0
