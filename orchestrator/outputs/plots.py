@@ -50,8 +50,9 @@ def _write_png(canvas, path):
     info = PngImagePlugin.PngInfo()
     info.add_text("Software", f"Matplotlib version{__version__}, https://matplotlib.org/")
     dpi = canvas.figure.dpi
-    rgb = np.ascontiguousarray(np.asarray(canvas.buffer_rgba())[..., :3])
-    Image.fromarray(rgb).save(path, format="png", dpi=(dpi, dpi), pnginfo=info, **_PNG)
+    rgba = Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba(), "raw", "RGBA",
+                            0, 1)
+    rgba.convert("RGB").save(path, format="png", dpi=(dpi, dpi), pnginfo=info, **_PNG)
 
 
 def _time_axes(ax):
