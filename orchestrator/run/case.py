@@ -80,7 +80,7 @@ class CouplingSpec:
     """``[coupling]``: how the two units are coupled (docs/coupling.md)."""
 
     dt: float                             # communication step, s
-    sequence: str = DEFAULT_SEQUENCE      # which unit steps first (paper Table 1), or "parallel"
+    sequence: str = DEFAULT_SEQUENCE      # which unit steps first (paper Table 1), "parallel", or "auto"
     loads: str = "consistent"             # or "conservative"
     support_radius: float = 1.5           # MLS support radius / local spacing of the interface maps
     normal_cos_min: float = 0.5
