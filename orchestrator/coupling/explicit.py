@@ -121,6 +121,14 @@ class Extrapolation:
         self.p_loads = P
         loads.send_predicted(P)
 
+    def remember_loads(self, master, dt: float) -> None:
+        """Start the load memory with the pressure now, its look-ahead part K and the step ``dt``,
+        without sending anything (the start-up step of :meth:`ExplicitScheme.start_up`)."""
+        mem, loads = self.memory, master.load_map
+        mem["p_prev"] = master.p_f.copy()
+        mem["K_prev"] = loads.p_instant.copy()
+        mem["dt_prev"] = np.array(dt)
+
 
 class ExplicitScheme:
     """What the explicit schemes (serial here, parallel in :mod:`.parallel`) share: no check of
@@ -141,6 +149,41 @@ class ExplicitScheme:
 
     def diagnostics(self) -> dict:
         return {"scheme": self.name, "sequence": self.sequence, "predictor": self.predictor}
+
+    def starts_up(self, master) -> bool:
+        """The first step of a scheme that extrapolates the loads, when the fluid has the
+        look-ahead, is a fluid-first start-up step (:meth:`start_up`)."""
+        return (self.predictor != "none" and master.load_map.instant
+                and "dt_prev" in self.extrapolation.memory
+                and self.extrapolation.memory["dt_prev"] is None)
+
+    def start_up(self, master, dt: float) -> StepReport:
+        """The first step, fluid first: no step before it to extrapolate the loads from. With the
+        look-ahead the later steps do not overshoot where a front arrives, so a first step on the
+        loads at t (the missing step -1 taken equal to step 0) would miss the impulse of a front
+        already on the body at t0 for good (2 p_1 - p_0 made up for it in the next step). The fluid
+        gets the motion as in the scheme's later steps where it has a motion predictor
+        (parallel), the motion at t otherwise; the load memory starts from p_0, K_0 and dt."""
+        s, f, t, timers = master.structure, master.fluid, master.t, master.timers
+        motion, ext = master.motion_map, self.extrapolation
+        tic = time.perf_counter()
+        ext.remember_loads(master, dt)
+        if "v_prev" in ext.memory:
+            ext.send_motion(motion, dt)
+        else:
+            motion.send()
+        timers.exchange += time.perf_counter() - tic
+        tic = time.perf_counter()
+        f.do_step(t, dt)
+        timers.fluid += time.perf_counter() - tic
+        master.load_map.transfer()
+        ext.p_loads = master.p_f.copy()
+        tic = time.perf_counter()
+        s.do_step(t, dt)
+        timers.structure += time.perf_counter() - tic
+        motion.read()
+        motion.accept(send=False)
+        return StepReport()
 
 
 class SerialExplicit(ExplicitScheme):
@@ -179,6 +222,8 @@ class SerialExplicit(ExplicitScheme):
             timers.structure += time.perf_counter() - tic
             motion.read()
             motion.accept(send=not predict)
+        elif self.starts_up(master):
+            return self.start_up(master, dt)
         else:
             if predict:
                 self.extrapolation.send_loads(master, dt)

@@ -43,6 +43,8 @@ class ParallelExplicit(ExplicitScheme):
         return p_old if self.predictor == "none" else self.extrapolation.p_loads
 
     def step(self, master, dt: float) -> StepReport:
+        if self.starts_up(master):
+            return self.start_up(master, dt)
         s, f, t, timers = master.structure, master.fluid, master.t, master.timers
         motion, loads = master.motion_map, master.load_map
         tic = time.perf_counter()

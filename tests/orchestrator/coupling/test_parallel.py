@@ -186,3 +186,32 @@ def test_auto_on_the_taylor_plate_is_serial(write_case, fmu_cache, tmp_path):
     assert summary["status"] == "completed", summary["message"]
     assert summary["coupling"]["sequence"] == "fluid_first"
     assert "no look-ahead" in summary["stability"]["sequence_choice"]
+
+
+@pytest.mark.filterwarnings("ignore:.*the incident front has already passed")
+def test_with_the_look_ahead_the_first_step_is_fluid_first(fmu_cache, tmp_path):
+    """A front already on the body at the start (on the coarse transverse cylinder, whose panel
+    centroids lie 2.9 mm inside the standoff point, one that passed it 3 us before):
+    with the look-ahead the later steps do not overshoot, so the first step runs fluid first
+    (docs/coupling.md §3.3); it is then the serial scheme's first step bit for bit, and the
+    second is the scheme's own (seen in the kinetic energy, a sum over the whole body). Without
+    the start-up step the first step's probes differ (measured: 1.892e-3 against 1.881e-3)."""
+    runs = {}
+    for sequence in ("fluid_first", "parallel", "structure_first"):
+        case = load_case("paper_5_2_transverse", output_dir=tmp_path / sequence).replace({
+            "coupling.sequence": sequence, "time.end": 2e-6, "output.every": 1,
+            "fluid.parameters.t0": -3e-6,     # the front 4.6 mm past the standoff point at t = 0
+            "output.plots": False, "output.fields": False, "output.snapshots": [],
+            "structure.mesh": {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1,
+                               "element_size": 0.05}})
+        summary = run_case(case, cache=fmu_cache, progress=False)
+        assert summary["status"] == "completed", summary["message"]
+        with open_results(summary["results"]) as f:
+            runs[sequence] = {k: f["probes"][k][:] for k in f["probes"] if "p_inc" not in k}
+            runs[sequence]["E_kin"] = f["energy/E_kin"][:]
+    serial = runs["fluid_first"]
+    for sequence in ("parallel", "structure_first"):
+        for k, y in runs[sequence].items():
+            assert y[1] == serial[k][1], (sequence, k)
+        assert runs[sequence]["E_kin"][1] == serial["E_kin"][1] > 0, sequence
+        assert runs[sequence]["E_kin"][2] != serial["E_kin"][2], sequence
