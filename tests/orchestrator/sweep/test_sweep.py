@@ -386,6 +386,8 @@ def test_shipped_example_sweep_loads():
     assert [m.values["charge.distance"] for m in sw.members] == [22.29, 15.0, 10.0, 7.0]
     p = sw.members[0].case.fluid.parameters
     assert p["history"] == "charge" and p["charge"] == pytest.approx([-22.99, 0.0, 0.0])
+    # members side by side on the cores: each steps its units in turn, not both at once
+    assert {m.case.coupling.sequence for m in sw.members} == {"fluid_first"}
 
 
 def test_charge_sweep_sets_the_fluid(tmp_path):
