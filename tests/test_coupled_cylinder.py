@@ -6,11 +6,13 @@ run stays short; the paper-resolution runs (1,986 particles) are in tests/benchm
 
 Figures measured while writing these tests (conservative loads, dt = 1 µs; with the default linear
 predictor unless marked "earlier": DAA2c, predictor = "none"):
-* interface work (fluid pressure x fluid-element displacement increments) vs the structure's
-  E_kin + E_int: 1.5e-4 (5.1), 6.9e-5 (5.2) of the peak energy — exact up to the shell's own
-  time-integration balance (its W_ext vs E_kin + E_int, the same figures);
+* interface work (the load the structure took x fluid-element displacement increments) vs the
+  structure's E_kin + E_int: 1.4e-4 (5.1), 1.0e-4 (5.2) of the peak energy, in the default run
+  (both units at once) and fluid first alike — exact up to the shell's own time-integration
+  balance (its W_ext vs E_kin + E_int, the same figures);
 * the fluid unit's own work count (its held pressure on the wall motion it was given, second order
-  in dt, docs/coupling.md §3.1): 5.4e-4 / 2.2e-4;
+  in dt, docs/coupling.md §3.1): 8.9e-5 / 7.4e-5 fluid first; 2.8e-3 / 8.9e-4 in the default run,
+  where the structure takes the predicted loads instead of the fluid's own;
 * late-time rigid displacement vs the long-wave momentum estimate (earlier): +0.4 % (5.1), +1.6 % (5.2);
 * rigid displacement at 2 ms for h = 0.05 / 0.04 / 0.03: 1.0595e-4, 1.0743e-4, 1.0818e-4 (changes
   from the finest 2.1 % and 0.69 %; earlier 1.0622e-4, 1.0760e-4, 1.0808e-4);
@@ -38,9 +40,11 @@ def _mesh(h):
     return {"generator": "capped_cylinder", "length": 1.2, "radius": 0.1, "element_size": h}
 
 
-def run(tmp, cache, name, *, h=0.05, hf=None, loads="conservative", end=2e-3, tag="run"):
+def run(tmp, cache, name, *, h=0.05, hf=None, loads="conservative", end=2e-3, tag="run",
+        sequence=None):
     case = load_case(name, output_dir=tmp / f"{name}_{tag}")
     case = case.replace({"structure.mesh": _mesh(h), **({"fluid.mesh": _mesh(hf)} if hf else {}),
+                         **({"coupling.sequence": sequence} if sequence else {}),
                          "coupling.loads": loads, "time.end": end, "output.plots": False})
     summary = run_case(case, cache=cache, progress=False)
     with open_results(summary["results"]) as f:
@@ -95,16 +99,26 @@ def test_runs_to_2ms_without_growth(runs, key):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("key", ["5.1", "5.2"])
-def test_fluid_work_equals_structure_energy(runs, key):
-    r = runs[key]
-    e = r["energy"]
-    es = e["E_kin"] + e["E_int"]
-    scale = np.abs(es).max()
-    assert np.abs(e["W_interface"] - es).max() / scale < 0.01      # measured 1.5e-4 / 6.9e-5
+def test_fluid_work_equals_structure_energy(runs, key, tmp_path, fmu_cache):
+    """The master's interface work (the load the structure took on the fluid elements' motion)
+    in the shipped cases' default run (both units at once), and the fluid unit's own count in the
+    serial scheme, where the structure takes the fluid's own pressure (in the parallel one it
+    takes the predicted loads, which the fluid cannot count: 2.8e-3 / 8.9e-4 of the peak)."""
+    def gaps(r):
+        e = r["energy"]
+        es = e["E_kin"] + e["E_int"]
+        scale = np.abs(es).max()
+        return (np.abs(e["W_interface"] - es).max() / scale, np.abs(e["W_fluid"] - es).max() / scale)
+    name = {"5.1": "paper_5_1_longitudinal", "5.2": "paper_5_2_transverse"}[key]
+    interface, fluid = gaps(runs[key])
+    serial = gaps(run(tmp_path, fmu_cache, name, sequence="fluid_first", tag="serial"))
+    print(key, "parallel", interface, fluid, "serial", serial)
+    assert runs[key]["summary"]["coupling"]["sequence"] == "parallel"
+    assert interface < 0.01 and serial[0] < 0.01      # measured 1.4e-4 / 1.0e-4 (both schemes)
     # the fluid unit's own count (held p on the wall motion it was given, the default predictor's
-    # extrapolated one; second order, docs/coupling.md §3.1): measured 5.4e-4 / 2.2e-4. 2e-3 fails
+    # extrapolated one; second order, docs/coupling.md §3.1): measured 8.9e-5 / 7.4e-5. 2e-3 fails
     # the former trapezoidal count (1.0e-1 / 2.5e-2 with the predictor, 3.6e-3 / 1.0e-2 without)
-    assert np.abs(e["W_fluid"] - es).max() / scale < 2e-3
+    assert serial[1] < 2e-3
 
 
 @pytest.mark.slow

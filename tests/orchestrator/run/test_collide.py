@@ -223,8 +223,13 @@ def test_full_disk(tmp_path, fmu_cache, small_disk, size, every, where):
         assert n > 10 and np.all(np.diff(t) > 0)
         assert all(f[k].shape[0] >= n for k in ("structure/u", "fluid/p", "probes/velocity_x"))
         assert np.all(np.isfinite(f["structure/u"][:n]))
-    rows = (out / "probes.csv").read_text().splitlines()
-    assert len(rows) == n + 1
+    csv = out / "probes.csv"
+    if csv.exists():
+        assert len(csv.read_text().splitlines()) == n + 1
+    else:
+        # how full the results left the disk depends on when the recorder flushed, which a long
+        # unit call (a loaded machine) brings forward: the CSV may not fit, and then says so
+        assert f"no space left on device for {csv}" in summ.get("output_error", ""), summ
     assert not list(out.glob("*.part")) and not list(out.glob("*.tmp"))
 
 

@@ -62,7 +62,7 @@ BAD = [
     ("unknown parameter", lambda s: s.replace("theta = 1.0e-4", "theta = 1.0e-4, tau = 3.0"),
      "has no parameter 'tau'"),
     ("bad sequence", lambda s: s.replace("dt = 1.0e-6", 'dt = 1.0e-6\nsequence = "sideways"'),
-     "[coupling] sequence: expected one of 'fluid_first', 'structure_first', 'parallel', "
+     "[coupling] sequence: expected one of 'auto', 'fluid_first', 'structure_first', 'parallel', "
      "got 'sideways'"),
     ("bad channels", lambda s: s.replace("dt = 1.0e-6", 'dt = 1.0e-6\nchannels = "shared"'),
      "[coupling] channels: expected one of 'memory', 'packed', 'real', got 'shared'"),
