@@ -42,9 +42,12 @@ from dataclasses import dataclass, field
 __all__ = ["Field", "Role", "ROLES", "STRUCTURE", "FLUID", "variable_names", "first_name", "layout_names",
            "UNITS", "CONTRACT_VERSION", "packed_name", "packable", "pack", "unpack", "memory_names",
            "split_address", "join_address", "parse_bounds", "bounds_problem", "channel_kind",
-           "MAX_ARRAY_BYTES", "max_items"]
+           "MAX_ARRAY_BYTES", "max_items", "LOOK_AHEAD"]
 
 CONTRACT_VERSION = "1.6"
+
+#: the fluid's look-ahead of its pressure (1.6): optional, a host uses both or neither
+LOOK_AHEAD = ("p_instant", "p_instant_next")
 
 #: SI unit definitions used by the contract: name -> exponents (kg, m, s).
 UNITS = {
@@ -226,7 +229,7 @@ FLUID = Role(
           for c in "xyz"),
     ),
     one_of=(("u", "un"), ("v", "vn")),
-    together=(("p_instant", "p_instant_next"),),
+    together=(LOOK_AHEAD,),
 )
 
 ROLES = {"structure": STRUCTURE, "fluid": FLUID}

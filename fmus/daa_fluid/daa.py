@@ -237,7 +237,8 @@ class DAAFluid:
         self._state = st
         p_sca = self._order.scattered(st, st["us_end"], st["xi_end"], np.zeros(m))
         self._set_outputs(p_inc, p_sca)
-        self._set_instant(p_inc, ui, np.full(m, np.nan))      # no step length yet: nothing ahead
+        self.p_instant = self._instant(p_inc, ui)
+        self.p_instant_next = np.full(m, np.nan)              # no step length yet: nothing ahead
         return self
 
     def step(self, t, dt, u, v):
@@ -319,8 +320,8 @@ class DAAFluid:
         st["us_end"], st["xi_end"] = us_end, xi_end
         st["t"] = t + dt
         self._set_outputs(pinc_end, p_sca)
-        self._set_instant(pinc_end, ui_end, ((imp_ahead - imp_hi) - self.rho * self.c * (xii_ahead - xii_hi)
-                                             if self._order.dashpot else imp_ahead - imp_hi) / dt)
+        self.p_instant = self._instant(pinc_end, ui_end)
+        self.p_instant_next = self._instant((imp_ahead - imp_hi) / dt, (xii_ahead - xii_hi) / dt)
         # work: the pressure's trapezoidal mean over the step on the wall's displacement over it
         st["work"] -= float(np.dot(self.areas * 0.5 * (p_start + self.p), x1 - x0))
         st["x_end"], st["v_end"] = x1, vn.copy()
@@ -336,15 +337,14 @@ class DAAFluid:
             self._sampler = self.wave.normal_sampler(self.centroids, self.normals)
         return self._sampler
 
-    def _set_instant(self, p_inc, u_inc, ahead):
-        """``p_instant`` (Pa): the terms of the output pressure that follow the incident field at the
-        output time alone, p_inc - rho c u_i (the dashpot's share of u_s = v.n - u_i; p_inc alone for
-        vma), from the incident values the output used (``p_inc``, ``u_inc`` (m,)); and
-        ``p_instant_next`` (Pa), the same at the end of a next step of the same length (``ahead``:
-        NaN when no step has been taken). They carry every jump a front puts into p: what is left,
-        p - p_instant, is continuous in time (docs/coupling.md §3.3)."""
-        self.p_instant = p_inc - self.rho * self.c * u_inc if self._order.dashpot else np.array(p_inc, float)
-        self.p_instant_next = ahead
+    def _instant(self, p_inc, u_inc):
+        """The terms of the output pressure (Pa) that follow the incident field at the output time
+        alone, from the incident values it uses (``p_inc`` Pa, ``u_inc`` = u_i.n m/s, (m,)):
+        p_inc - rho c u_i, the dashpot's share of u_s = v.n - u_i (p_inc alone for vma). They carry
+        every jump a front puts into p: what is left is continuous in time (docs/coupling.md §3.3).
+        ``p_instant`` is this at the output time, ``p_instant_next`` at the end of a next step of
+        the same length (NaN before the first step)."""
+        return p_inc - self.rho * self.c * u_inc if self._order.dashpot else np.array(p_inc, float)
 
     def _set_outputs(self, p_inc, p_sca):
         self.p_inc = np.asarray(p_inc, float).copy()
@@ -365,7 +365,7 @@ class DAAFluid:
         if self._state is None:
             raise ValueError("get_state: call initialize() first")
         out = {"state": copy.deepcopy(self._state)}
-        for name in _OUTPUTS:
+        for name in _OUTPUTS + _LOOK_AHEAD:
             out[name] = getattr(self, name).copy()
         return out
 
@@ -373,11 +373,11 @@ class DAAFluid:
         """Restore a dict from ``get_state`` (copied, so later steps do not alter it)."""
         try:
             st = copy.deepcopy(state["state"])
-            outs = {name: np.array(state[name], copy=True) for name in _OUTPUTS[:4]}
+            outs = {name: np.array(state[name], copy=True) for name in _OUTPUTS}
             m = outs["p"].shape[0]
             # a state saved before the look-ahead outputs existed has none: NaN, nothing known ahead
             outs.update({name: np.array(state.get(name, np.full(m, np.nan)), copy=True)
-                         for name in _OUTPUTS[4:]})
+                         for name in _LOOK_AHEAD})
         except (KeyError, TypeError, IndexError):
             raise ValueError("state: expected a dict returned by get_state()") from None
         self._state = st
@@ -386,8 +386,9 @@ class DAAFluid:
         self.work = st["work"]
 
 
-#: the evolving outputs a state carries
-_OUTPUTS = ("p", "p_inc", "p_sca", "cavitating", "p_instant", "p_instant_next")
+#: the evolving outputs a state carries, and its look-ahead outputs (absent from older states)
+_OUTPUTS = ("p", "p_inc", "p_sca", "cavitating")
+_LOOK_AHEAD = ("p_instant", "p_instant_next")
 
 
 def _hermite(s, dt, x0, v0, x1, v1):

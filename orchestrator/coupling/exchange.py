@@ -7,11 +7,19 @@ a positive pressure pushes against them (docs/conventions.md).
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
+from interface.contract import LOOK_AHEAD
+
 from ..errors import UnitError
+
+
+def has_look_ahead(fluid) -> bool:
+    """The fluid offers the look-ahead of its pressure (contract 1.6: p_instant, p_instant_next)."""
+    return all(fluid.has(name) for name in LOOK_AHEAD)
 
 
 class LoadMap:
@@ -26,10 +34,8 @@ class LoadMap:
         self.f_s = np.zeros((structure.n, 3))
         self._g_s = -(As[:, None] * ns)        # structure force per unit pressure, m2
         self.p_f = None
-        #: the fluid offers the pressure's look-ahead (contract 1.6: p_instant, p_instant_next)
-        self.instant = fluid.has("p_instant") and fluid.has("p_instant_next")
-        #: its p_instant and p_instant_next (Pa) last read, None without them
-        self.p_instant = self.p_instant_next = None
+        #: the fluid offers the pressure's look-ahead (contract 1.6), read by :meth:`look_ahead`
+        self.instant = has_look_ahead(fluid)
         self._predicted = None                # scratch: the loads of a predicted pressure
 
     @property
@@ -61,14 +67,25 @@ class LoadMap:
         self.timers.mapping += time.perf_counter() - tic
         self.send(p_s if self.use_pressure else f_s)
 
+    def look_ahead(self):
+        """The fluid's current p_instant K and p_instant_next (Pa; its buffers, to be used before
+        its next step), or (None, None) when it has no look-ahead. Read only by the schemes that
+        extrapolate the loads."""
+        if not self.instant:
+            return None, None
+        tic = time.perf_counter()
+        K, K_next = (self.fluid.get(name) for name in LOOK_AHEAD)
+        self.timers.exchange += time.perf_counter() - tic
+        # (p_instant_next may be NaN: nothing known ahead); a finite sum has finite terms
+        if not (math.isfinite(K.sum()) or np.all(np.isfinite(K))):
+            raise UnitError(f"{self.fluid.label}: output {LOOK_AHEAD[0]} is not finite (NaN/inf), "
+                            f"first at element {int(np.flatnonzero(~np.isfinite(K))[0])}")
+        return K, K_next
+
     def transfer(self, *, send=True) -> None:
-        """Read the fluid's pressure (and its look-ahead, when it has one), map it, and (``send``)
-        set the structure's load input."""
+        """Read the fluid's pressure, map it, and (``send``) set the structure's load input."""
         tic = time.perf_counter()
         self.p_f = self.fluid.get("p")
-        if self.instant:
-            self.p_instant = self.fluid.get("p_instant")
-            self.p_instant_next = self.fluid.get("p_instant_next")
         t1 = time.perf_counter()
         self._map(self.p_f, self.p_s, self.f_s)
         t2 = time.perf_counter()

@@ -54,6 +54,7 @@ class Extrapolation:
     def __init__(self, keys):
         self.memory = {k: None for k in keys}
         self._U = self._V = None  # scratch: the predicted motion
+        self._P = None            # scratch: the predicted pressure
         #: the fluid pressure behind the last predicted loads (Pa)
         self.p_loads = None
 
@@ -98,19 +99,22 @@ class Extrapolation:
         return self._V
 
     def send_loads(self, master, dt: float) -> None:
-        """Send the structure the loads of the extrapolated pressure (``p_loads``, Pa): with the
-        fluid's look-ahead K (``LoadMap.p_instant``, ``p_instant_next``) and a step as long as the
-        last, K_{n+1} + 2 (p_n - K_n) - (p_{n-1} - K_{n-1}); else 2 p_n - p_{n-1}."""
+        """Send the structure the loads of the extrapolated pressure (``p_loads``, Pa, scratch):
+        with the fluid's look-ahead K (``LoadMap.look_ahead``) and a step as long as the last,
+        K_{n+1} + 2 (p_n - K_n) - (p_{n-1} - K_{n-1}); else 2 p_n - p_{n-1}."""
         mem, loads = self.memory, master.load_map
-        p, K, K_next = master.p_f, loads.p_instant, loads.p_instant_next
+        p = master.p_f
+        K, K_next = loads.look_ahead()
         last_dt = mem["dt_prev"]
         ahead = (K is not None and mem["K_prev"] is not None and last_dt is not None
                  and abs(float(last_dt) - dt) <= 1e-9 * dt and math.isfinite(K_next.sum()))
         if ahead:
-            r_prev = mem["p_prev"] - mem["K_prev"]
-            P = p - K
+            if self._P is None:
+                self._P = np.empty_like(p)
+            P = np.subtract(p, K, out=self._P)
             P *= 2.0
-            P -= r_prev
+            P -= mem["p_prev"]
+            P += mem["K_prev"]
             P += K_next
             np.copyto(mem["p_prev"], p)
             np.copyto(mem["K_prev"], K)
@@ -124,9 +128,9 @@ class Extrapolation:
     def remember_loads(self, master, dt: float) -> None:
         """Start the load memory with the pressure now, its look-ahead part K and the step ``dt``,
         without sending anything (the start-up step of :meth:`ExplicitScheme.start_up`)."""
-        mem, loads = self.memory, master.load_map
+        mem = self.memory
         mem["p_prev"] = master.p_f.copy()
-        mem["K_prev"] = loads.p_instant.copy()
+        mem["K_prev"] = master.load_map.look_ahead()[0].copy()
         mem["dt_prev"] = np.array(dt)
 
 
@@ -164,7 +168,6 @@ class ExplicitScheme:
         already on the body at t0 for good (2 p_1 - p_0 made up for it in the next step). The fluid
         gets the motion as in the scheme's later steps where it has a motion predictor
         (parallel), the motion at t otherwise; the load memory starts from p_0, K_0 and dt."""
-        s, f, t, timers = master.structure, master.fluid, master.t, master.timers
         motion, ext = master.motion_map, self.extrapolation
         tic = time.perf_counter()
         ext.remember_loads(master, dt)
@@ -172,18 +175,26 @@ class ExplicitScheme:
             ext.send_motion(motion, dt)
         else:
             motion.send()
-        timers.exchange += time.perf_counter() - tic
-        tic = time.perf_counter()
-        f.do_step(t, dt)
-        timers.fluid += time.perf_counter() - tic
-        master.load_map.transfer()
+        master.timers.exchange += time.perf_counter() - tic
+        fluid_then_structure(master, dt)
         ext.p_loads = master.p_f.copy()
-        tic = time.perf_counter()
-        s.do_step(t, dt)
-        timers.structure += time.perf_counter() - tic
-        motion.read()
         motion.accept(send=False)
         return StepReport()
+
+
+def fluid_then_structure(master, dt: float) -> None:
+    """One serial fluid-first step after the fluid's motion input is set: fluid.doStep, its
+    pressure mapped and sent to the structure, structure.doStep, its motion read (the caller
+    accepts it)."""
+    s, f, t, timers = master.structure, master.fluid, master.t, master.timers
+    tic = time.perf_counter()
+    f.do_step(t, dt)
+    timers.fluid += time.perf_counter() - tic
+    master.load_map.transfer()
+    tic = time.perf_counter()
+    s.do_step(t, dt)
+    timers.structure += time.perf_counter() - tic
+    master.motion_map.read()
 
 
 class SerialExplicit(ExplicitScheme):
@@ -213,14 +224,7 @@ class SerialExplicit(ExplicitScheme):
                 tic = time.perf_counter()
                 self.extrapolation.send_motion(motion, dt)
                 timers.exchange += time.perf_counter() - tic
-            tic = time.perf_counter()
-            f.do_step(t, dt)
-            timers.fluid += time.perf_counter() - tic
-            master.load_map.transfer()
-            tic = time.perf_counter()
-            s.do_step(t, dt)
-            timers.structure += time.perf_counter() - tic
-            motion.read()
+            fluid_then_structure(master, dt)
             motion.accept(send=not predict)
         elif self.starts_up(master):
             return self.start_up(master, dt)

@@ -126,7 +126,8 @@ def choose_sequence(spec, structure, fluid, dt=None) -> tuple[str, str]:
         return "fluid_first", "implicit coupling iterates the fluid first"
     if spec.predictor != "linear":
         return "fluid_first", f"predictor = {spec.predictor!r}"
-    if not (fluid.has("p_instant") and fluid.has("p_instant_next")):
+    from .exchange import has_look_ahead
+    if not has_look_ahead(fluid):
         return "fluid_first", "the fluid has no look-ahead of its pressure (p_instant, p_instant_next)"
     info = stability(replace(spec, sequence="parallel"), structure, fluid, dt=dt)
     a, limit = info["dashpot_number"], info["limit"]

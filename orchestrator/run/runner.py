@@ -63,7 +63,7 @@ def choose_case_sequence(case: Case, master: Master) -> tuple[Case, str]:
     if c.sequence != "auto":
         return case, why
     case = dataclasses.replace(case, coupling=dataclasses.replace(c, sequence=sequence))
-    if sequence != "fluid_first" or c.scheme != "explicit":
+    if sequence != "fluid_first":                       # make_master's provisional scheme otherwise
         master.scheme = make_scheme(case.coupling)     # no memory yet: nothing has stepped
     return case, f"auto: {why}"
 

@@ -257,7 +257,7 @@ def test_look_ahead_carries_the_front(sphere216, order):
     p_instant_next (the same one step ahead) on the fixed sphere under a step wave:
 
     * NaN ahead before the first step; each step's p_instant_next is the next step's p_instant
-      (same integrals, another rounding: 1e-12);
+      bit for bit (the same integrals, by the same formula);
     * pwa on a wall at rest is p_instant exactly (p = p_inc - rho c u_i), vma's is p_inc alone;
     * the remainder p - p_instant is continuous: its largest change in one step is a small part of
       p's, which the front makes jump by up to 2 P0 on the panels it reaches (measured, daa2 at
@@ -272,7 +272,7 @@ def test_look_ahead_carries_the_front(sphere216, order):
     for n in range(150):
         f.step(n * dt, dt, z, z)
         if ahead is not None:
-            np.testing.assert_allclose(f.p_instant, ahead, rtol=1e-12, atol=1e-9 * P0)
+            np.testing.assert_array_equal(f.p_instant, ahead)
         ahead = f.p_instant_next.copy()
         p.append(f.p.copy())
         r.append(f.p - f.p_instant)

@@ -215,3 +215,24 @@ def test_with_the_look_ahead_the_first_step_is_fluid_first(fmu_cache, tmp_path):
             assert y[1] == serial[k][1], (sequence, k)
         assert runs[sequence]["E_kin"][1] == serial["E_kin"][1] > 0, sequence
         assert runs[sequence]["E_kin"][2] != serial["E_kin"][2], sequence
+
+
+def test_a_non_finite_look_ahead_is_the_fluids_fault():
+    """A fluid whose p_instant is not finite is named, with the element, before its NaN reaches
+    the structure's loads (where the divergence check would blame the structure)."""
+    from types import SimpleNamespace
+
+    from orchestrator.coupling.exchange import LoadMap
+    from orchestrator.errors import UnitError
+    K = np.array([1.0, np.nan, 2.0])
+    fluid = _Unit(p_instant=K, p_instant_next=np.full(3, np.nan))
+    fluid.label = "fluid FMU f.fmu (daa)"
+    structure = SimpleNamespace(has=lambda name: False, n=2)
+    loads = LoadMap(structure, fluid, None, "conservative", np.ones(2), np.eye(3)[:2],
+                    SimpleNamespace(exchange=0.0))
+    with pytest.raises(UnitError, match=r"fluid FMU f.fmu \(daa\): output p_instant is not finite "
+                                        r"\(NaN/inf\), first at element 1"):
+        loads.look_ahead()
+    fluid.fields["p_instant"] = np.array([1.0, 2.0, 3.0])
+    K_now, K_next = loads.look_ahead()
+    assert K_now.tolist() == [1.0, 2.0, 3.0] and np.isnan(K_next).all()   # NaN ahead is allowed
